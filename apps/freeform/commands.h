@@ -1,0 +1,17 @@
+// The `freeform` CLI: one subcommand per job. Each Add*Command parses its flags into an options
+// struct and calls one library function; errors surface as ff::Error (exit code 2).
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace ff::cli {
+
+void AddInfoCommand(CLI::App& app);      // freeform info SOURCE            (cmd_info.cc)
+void AddEvalCommand(CLI::App& app);      // freeform eval trajectory|...    (cmd_eval.cc)
+void AddFuseCommand(CLI::App& app);      // freeform fuse                   (cmd_fuse.cc)
+void AddSimCommand(CLI::App& app);       // freeform sim render             (cmd_sim.cc)
+
+/// Registers the source schemes that live above ff::sensor (the simulator's `sim:`).
+void RegisterAllSources();
+
+}  // namespace ff::cli

@@ -1,0 +1,38 @@
+// freeform: command-line front end of the Freeform toolkit.
+#include <cstdio>
+#include <exception>
+
+#include <CLI/CLI.hpp>
+
+#include "commands.h"
+#include "ff/core/error.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"Freeform: freeform 3D interactions from depth and IR cameras", "freeform"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "freeform 0.1.0");
+  ff::cli::RegisterAllSources();
+  ff::cli::AddInfoCommand(app);
+  ff::cli::AddEvalCommand(app);
+  ff::cli::AddFuseCommand(app);
+  ff::cli::AddSimCommand(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  } catch (const ff::Error& e) {
+    std::fprintf(stderr, "freeform: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "freeform: error: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}

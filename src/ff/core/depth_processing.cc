@@ -1,0 +1,154 @@
+#include "ff/core/depth_processing.h"
+
+#include <cmath>
+#include <vector>
+
+#include "ff/core/error.h"
+#include "ff/core/parallel.h"
+
+namespace ff {
+
+void BilateralOptions::Check() const {
+  FF_CHECK(radius_px >= 0 && radius_px <= 15, "bilateral: radius_px must be in [0, 15], got ",
+           radius_px);
+  FF_CHECK(sigma_space_px > 0 && sigma_depth_m > 0,
+           "bilateral: sigma_space_px and sigma_depth_m must be positive");
+}
+
+void BilateralFilterDepth(ImageView<const float> src, ImageView<float> dst,
+                          const BilateralOptions& options) {
+  options.Check();
+  FF_CHECK(src.width() == dst.width() && src.height() == dst.height(),
+           "BilateralFilterDepth: size mismatch");
+  const int r = options.radius_px;
+  const int w = src.width(), h = src.height();
+  // Spatial weights per offset, and range weights tabulated on a fine grid of |d| so the inner
+  // loop does table look-ups instead of exp().
+  const int side = 2 * r + 1;
+  float spatial[31 * 31];
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx)
+      spatial[(dy + r) * side + (dx + r)] =
+          std::exp(-(dx * dx + dy * dy) / (2 * options.sigma_space_px * options.sigma_space_px));
+  constexpr int kRangeBins = 256;
+  const float range_max = 3.0f * options.sigma_depth_m;  // weights beyond 3 sigma are ~0
+  const float bin_scale = (kRangeBins - 1) / range_max;
+  float range_lut[kRangeBins];
+  for (int i = 0; i < kRangeBins; ++i) {
+    const float d = i / bin_scale;
+    range_lut[i] = std::exp(-d * d / (2 * options.sigma_depth_m * options.sigma_depth_m));
+  }
+
+  ParallelFor(0, h, [&](int y) {
+    float* out = dst.row(y);
+    const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+    for (int x = 0; x < w; ++x) {
+      const float c = src(x, y);
+      if (!(c > 0)) {
+        out[x] = 0.0f;
+        continue;
+      }
+      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+      float sum = 0, wsum = 0;
+      for (int yy = y0; yy <= y1; ++yy) {
+        const float* row = src.row(yy);
+        const float* sp = spatial + (yy - y + r) * side + (r - x);
+        for (int xx = x0; xx <= x1; ++xx) {
+          const float d = row[xx];
+          const float diff = std::abs(d - c);
+          if (d > 0 && diff < range_max) {
+            const float wgt = sp[xx] * range_lut[static_cast<int>(diff * bin_scale)];
+            sum += wgt * d;
+            wsum += wgt;
+          }
+        }
+      }
+      out[x] = sum / wsum;  // wsum >= 1 (the centre pixel)
+    }
+  });
+}
+
+void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_diff_m) {
+  const int w = src.width() / 2, h = src.height() / 2;
+  dst.resize(w, h);
+  ParallelFor(0, h, [&](int y) {
+    const float* r0 = src.row(2 * y);
+    const float* r1 = src.row(2 * y + 1);
+    float* out = dst.row(y);
+    for (int x = 0; x < w; ++x) {
+      const float v[4] = {r0[2 * x], r0[2 * x + 1], r1[2 * x], r1[2 * x + 1]};
+      float ref = 0;
+      for (float d : v)
+        if (d > 0) {
+          ref = d;
+          break;
+        }
+      float sum = 0;
+      int n = 0;
+      for (float d : v)
+        if (d > 0 && std::abs(d - ref) <= max_diff_m) {
+          sum += d;
+          ++n;
+        }
+      out[x] = n > 0 ? sum / n : 0.0f;
+    }
+  });
+}
+
+void ComputeVertexMap(ImageView<const float> depth, const Intrinsics& intrinsics,
+                      ImageView<Eigen::Vector3f> vertices) {
+  FF_CHECK(depth.width() == vertices.width() && depth.height() == vertices.height(),
+           "ComputeVertexMap: size mismatch");
+  const float fx_inv = 1.0f / static_cast<float>(intrinsics.fx);
+  const float fy_inv = 1.0f / static_cast<float>(intrinsics.fy);
+  const float cx = static_cast<float>(intrinsics.cx), cy = static_cast<float>(intrinsics.cy);
+  ParallelFor(0, depth.height(), [&](int y) {
+    const float* d = depth.row(y);
+    Eigen::Vector3f* v = vertices.row(y);
+    const float yn = (y - cy) * fy_inv;
+    for (int x = 0; x < depth.width(); ++x) {
+      const float z = d[x] > 0 ? d[x] : 0.0f;
+      v[x] = Eigen::Vector3f((x - cx) * fx_inv * z, yn * z, z);
+    }
+  });
+}
+
+void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
+                      ImageView<Eigen::Vector3f> normals, float max_depth_jump_m) {
+  FF_CHECK(normals.width() == vertices.width() && normals.height() == vertices.height(),
+           "ComputeNormalMap: size mismatch");
+  const int w = vertices.width(), h = vertices.height();
+  ParallelFor(0, h, [&](int y) {
+    Eigen::Vector3f* n = normals.row(y);
+    if (y == 0 || y == h - 1) {
+      for (int x = 0; x < w; ++x) n[x].setZero();
+      return;
+    }
+    const Eigen::Vector3f* up = vertices.row(y - 1);
+    const Eigen::Vector3f* mid = vertices.row(y);
+    const Eigen::Vector3f* down = vertices.row(y + 1);
+    n[0].setZero();
+    n[w - 1].setZero();
+    for (int x = 1; x < w - 1; ++x) {
+      const float zc = mid[x].z();
+      const float zl = mid[x - 1].z(), zr = mid[x + 1].z(), zu = up[x].z(), zd = down[x].z();
+      if (zc <= 0 || zl <= 0 || zr <= 0 || zu <= 0 || zd <= 0 ||
+          std::abs(zl - zc) > max_depth_jump_m || std::abs(zr - zc) > max_depth_jump_m ||
+          std::abs(zu - zc) > max_depth_jump_m || std::abs(zd - zc) > max_depth_jump_m) {
+        n[x].setZero();
+        continue;
+      }
+      Eigen::Vector3f c = (mid[x + 1] - mid[x - 1]).cross(down[x] - up[x]);
+      const float len = c.norm();
+      if (len <= 0) {
+        n[x].setZero();
+        continue;
+      }
+      c /= len;
+      if (c.dot(mid[x]) > 0) c = -c;  // face the camera
+      n[x] = c;
+    }
+  });
+}
+
+}  // namespace ff

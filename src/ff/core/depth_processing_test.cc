@@ -1,0 +1,89 @@
+#include "ff/core/depth_processing.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace ff {
+namespace {
+
+const Intrinsics kK(100, 100, 31.5, 23.5, 64, 48);
+
+// Depth of the plane n . x = d seen through kK.
+Image<float> PlaneDepth(const Eigen::Vector3f& n, float d) {
+  Image<float> depth(kK.width, kK.height);
+  for (int y = 0; y < kK.height; ++y)
+    for (int x = 0; x < kK.width; ++x) {
+      const Eigen::Vector3f ray = kK.unproject(x, y, 1.0f);
+      depth(x, y) = d / n.dot(ray);
+    }
+  return depth;
+}
+
+TEST(DepthProcessing, VertexAndNormalMapsOfAPlane) {
+  const Eigen::Vector3f n = Eigen::Vector3f(0.2f, -0.3f, 1.0f).normalized();
+  const Image<float> depth = PlaneDepth(n, 1.5f);
+  VertexMap v(kK.width, kK.height);
+  NormalMap nm(kK.width, kK.height);
+  ComputeVertexMap(depth, kK, v);
+  ComputeNormalMap(v, nm);
+  EXPECT_NEAR(n.dot(v(10, 10)), 1.5f, 1e-5);
+  for (int y = 1; y < kK.height - 1; ++y)
+    for (int x = 1; x < kK.width - 1; ++x) EXPECT_NEAR(nm(x, y).dot(-n), 1.0f, 1e-4);
+  EXPECT_EQ(nm(0, 5).norm(), 0.0f);  // border has no central difference
+}
+
+TEST(DepthProcessing, NormalsVanishAtDepthJumpsAndHoles) {
+  Image<float> depth(16, 16, 1.0f);
+  for (int y = 0; y < 16; ++y)
+    for (int x = 8; x < 16; ++x) depth(x, y) = 2.0f;
+  depth(4, 4) = 0.0f;
+  VertexMap v(16, 16);
+  NormalMap nm(16, 16);
+  ComputeVertexMap(depth, kK, v);
+  ComputeNormalMap(v, nm);
+  EXPECT_EQ(nm(7, 5).norm(), 0.0f);
+  EXPECT_EQ(nm(8, 5).norm(), 0.0f);
+  EXPECT_EQ(nm(4, 5).norm(), 0.0f);
+  EXPECT_EQ(v(4, 4).z(), 0.0f);
+  EXPECT_NEAR(nm(3, 10).norm(), 1.0f, 1e-5);
+}
+
+TEST(DepthProcessing, BilateralSmoothsNoiseButKeepsEdges) {
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0.0f, 0.005f);
+  Image<float> depth(64, 48), clean(64, 48);
+  for (int y = 0; y < 48; ++y)
+    for (int x = 0; x < 64; ++x) {
+      clean(x, y) = x < 32 ? 1.0f : 1.5f;
+      depth(x, y) = clean(x, y) + noise(rng);
+    }
+  depth(10, 10) = 0.0f;
+  Image<float> out(64, 48);
+  BilateralFilterDepth(depth, out, BilateralOptions{});
+  double err_in = 0, err_out = 0;
+  for (int y = 4; y < 44; ++y)
+    for (int x = 4; x < 60; ++x) {
+      if (x == 10 && y == 10) continue;
+      err_in += std::abs(depth(x, y) - clean(x, y));
+      err_out += std::abs(out(x, y) - clean(x, y));
+    }
+  EXPECT_LT(err_out, 0.5 * err_in);
+  EXPECT_NEAR(out(31, 20), 1.0f, 0.01f);  // no bleeding across the 0.5 m edge
+  EXPECT_NEAR(out(32, 20), 1.5f, 0.01f);
+  EXPECT_EQ(out(10, 10), 0.0f);           // holes stay holes
+}
+
+TEST(DepthProcessing, DownsampleDoesNotAverageAcrossEdges) {
+  Image<float> depth(4, 2);
+  const float vals[8] = {1.0f, 1.02f, 3.0f, 0.0f, 1.0f, 2.0f, 3.0f, 3.0f};
+  for (int i = 0; i < 8; ++i) depth(i % 4, i / 4) = vals[i];
+  Image<float> half;
+  DownsampleDepth(depth, half, 0.1f);
+  ASSERT_EQ(half.width(), 2);
+  EXPECT_NEAR(half(0, 0), (1.0f + 1.02f + 1.0f) / 3, 1e-6);  // 2.0 is across an edge
+  EXPECT_NEAR(half(1, 0), 3.0f, 1e-6);                        // the hole does not count
+}
+
+}  // namespace
+}  // namespace ff

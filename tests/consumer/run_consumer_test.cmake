@@ -1,0 +1,20 @@
+# Installs the build tree into a scratch prefix, then builds and runs tests/consumer against it.
+file(REMOVE_RECURSE ${FF_SCRATCH})
+execute_process(COMMAND ${CMAKE_COMMAND} --install ${FF_BINARY_DIR} --prefix ${FF_SCRATCH}/prefix
+                RESULT_VARIABLE rc OUTPUT_QUIET)
+if(rc)
+  message(FATAL_ERROR "install failed: ${rc}")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} -S ${FF_CONSUMER_SOURCE} -B ${FF_SCRATCH}/build -G Ninja
+                -DCMAKE_PREFIX_PATH=${FF_SCRATCH}/prefix RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "consumer configure failed: ${rc}")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} --build ${FF_SCRATCH}/build RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "consumer build failed: ${rc}")
+endif()
+execute_process(COMMAND ${FF_SCRATCH}/build/consumer RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "consumer run failed: ${rc}")
+endif()
