@@ -14,3 +14,8 @@ add_test(NAME consumer_find_package
     -DFF_SCRATCH=${CMAKE_BINARY_DIR}/consumer_test
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
 set_tests_properties(consumer_find_package PROPERTIES TIMEOUT 600 LABELS "install")
+
+# CLI tests (bad input -> exit code 2, one clear line, no partial files), once the CLI exists.
+if(TARGET freeform)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_tests.cmake)
+endif()

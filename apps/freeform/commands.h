@@ -11,6 +11,10 @@ void AddEvalCommand(CLI::App& app);      // freeform eval trajectory|...    (cmd
 void AddFuseCommand(CLI::App& app);      // freeform fuse                   (cmd_fuse.cc)
 void AddSimCommand(CLI::App& app);       // freeform sim render             (cmd_sim.cc)
 
+/// The `eval` subcommand group (created on first call, requires one subcommand); later work
+/// adds `eval touch` etc. to it. AddEvalCommand adds `eval trajectory`.   (cmd_eval.cc)
+CLI::App* EvalGroup(CLI::App& app);
+
 /// Registers the source schemes that live above ff::sensor (the simulator's `sim:`).
 void RegisterAllSources();
 

@@ -25,7 +25,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);
+    // One line, like every other error (CLI11's own exit() adds a second "Run with --help").
+    std::fprintf(stderr, "freeform: error: %s (see --help)\n", e.what());
     return 2;
   } catch (const ff::Error& e) {
     std::fprintf(stderr, "freeform: error: %s\n", e.what());

@@ -1,8 +1,11 @@
 // FrameSource: where frames come from (dataset replay, simulator, live camera), behind one
 // interface, and OpenSource(uri), which picks the source from a `scheme:location` string.
 //
-// URIs: `tum:DIR`, `7scenes:DIR`, `sim:SCENE[?k=v&...]`, `oni:FILE`, `freenect:[INDEX|FILE]`.
-// Schemes outside the sensor library (the simulator) register a factory at start-up.
+// URIs: `tum:DIR[?k=v&...]`, `7scenes:DIR[?k=v]` (see dataset_sources.h), `sim:SCENE[?k=v&...]`,
+// and, when built with libfreenect / OpenNI2, `freenect:[INDEX]` (live Kinect v1, default 0)
+// and `oni:[FILE.oni]` (recording, or the first live device when empty).
+// Schemes outside the sensor library (the simulator) register a factory at start-up; the
+// built-in ones are always present (registered on first use, not by static initialisers).
 #pragma once
 
 #include <functional>

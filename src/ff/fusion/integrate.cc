@@ -1,0 +1,217 @@
+#include "ff/fusion/integrate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
+#include "ff/core/error.h"
+#include "ff/core/parallel.h"
+
+namespace ff::fusion {
+
+namespace {
+
+// Intersects [lo, hi] with {k : c0 + k c1 >= 0}.
+inline void ClipLinear(float c0, float c1, float& lo, float& hi) {
+  if (c1 > 0) {
+    lo = std::max(lo, -c0 / c1);
+  } else if (c1 < 0) {
+    hi = std::min(hi, -c0 / c1);
+  } else if (c0 < 0) {
+    hi = -1;
+    lo = 1;
+  }
+}
+
+
+// Per-column constants of the sweep.
+struct ColumnParams {
+  float ax, ay, az;  // camera-frame centre of voxel k = 0
+  float bx, by, bz;  // camera-frame step per k
+  float fx, fy, cx, cy;
+  int w, h;
+  std::ptrdiff_t stride;
+  float mu, inv_mu;
+  int max_weight;
+};
+
+// The per-voxel update of Listing 3 (lines 2-14), written once; the AVX2 path below computes
+// the same expressions eight voxels at a time.
+inline uint32_t UpdateVoxel(const ColumnParams& c, const float* dep, int k, uint32_t old,
+                            bool& near) {
+  const float kf = static_cast<float>(k);
+  const float px = c.ax + kf * c.bx, py = c.ay + kf * c.by, pz = c.az + kf * c.bz;
+  const float inv_z = 1.0f / pz;
+  const float xn = px * inv_z, yn = py * inv_z;
+  int u = static_cast<int>(c.fx * xn + c.cx + 0.5f);
+  int v = static_cast<int>(c.fy * yn + c.cy + 0.5f);
+  u = std::min(std::max(u, 0), c.w - 1);
+  v = std::min(std::max(v, 0), c.h - 1);
+  const float d = dep[v * c.stride + u];
+  // Signed distance along the ray through the voxel (positive in front of the surface).
+  const float sdf = (d - pz) * std::sqrt(1.0f + xn * xn + yn * yn);
+  const bool update = (d > 0.0f) & (sdf >= -c.mu);
+  near = update & (sdf < c.mu);
+  if (!update) return old;
+  const float tsdf = std::min(1.0f, sdf * c.inv_mu);
+  const int ow = static_cast<int>(old >> 16);
+  const float ot = static_cast<float>(static_cast<int16_t>(old & 0xffffu)) * (1.0f / kTsdfScale);
+  const int nw = std::min(ow + 1, c.max_weight);
+  const float nt = (ot * static_cast<float>(ow) + tsdf) / static_cast<float>(ow + 1);
+  const int ti = static_cast<int>(std::nearbyint(nt * kTsdfScale));
+  return (static_cast<uint32_t>(ti) & 0xffffu) | (static_cast<uint32_t>(nw) << 16);
+}
+
+// Sweeps voxels k0..k1 of column (i, j). The column's voxels come in runs of 8 (one brick row):
+// `vox` is the column's first voxel and consecutive runs are `brick_stride` apart. `blocks` is
+// the column's row of occupancy blocks (one byte per brick along k): every block that receives
+// a near-surface voxel is marked.
+void IntegrateColumn(const ColumnParams& c, const float* dep, uint32_t* vox,
+                     std::ptrdiff_t brick_stride, int k0, int k1, uint8_t* blocks) {
+#if defined(__AVX2__) && defined(__FMA__)
+  const __m256 ax = _mm256_set1_ps(c.ax), ay = _mm256_set1_ps(c.ay), az = _mm256_set1_ps(c.az);
+  const __m256 bx = _mm256_set1_ps(c.bx), by = _mm256_set1_ps(c.by), bz = _mm256_set1_ps(c.bz);
+  const __m256 fx = _mm256_set1_ps(c.fx), fy = _mm256_set1_ps(c.fy);
+  const __m256 cxh = _mm256_set1_ps(c.cx + 0.5f), cyh = _mm256_set1_ps(c.cy + 0.5f);
+  const __m256i zero_i = _mm256_setzero_si256();
+  const __m256i wmax = _mm256_set1_epi32(c.w - 1), hmax = _mm256_set1_epi32(c.h - 1);
+  const __m256i stride = _mm256_set1_epi32(static_cast<int>(c.stride));
+  const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
+  const __m256 mu = _mm256_set1_ps(c.mu), neg_mu = _mm256_set1_ps(-c.mu);
+  const __m256 inv_mu = _mm256_set1_ps(c.inv_mu);
+  const __m256 scale = _mm256_set1_ps(kTsdfScale), inv_scale = _mm256_set1_ps(1.0f / kTsdfScale);
+  const __m256i one_i = _mm256_set1_epi32(1), maxw = _mm256_set1_epi32(c.max_weight);
+  const __m256i low16 = _mm256_set1_epi32(0xffff);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  for (int kb = k0 & ~7; kb <= k1; kb += 8) {
+    // Lanes outside [k0, k1] (first and last run) keep their voxel.
+    const __m256i lane_k = _mm256_add_epi32(_mm256_set1_epi32(kb), lane);
+    const __m256 in_range = _mm256_castsi256_ps(_mm256_andnot_si256(
+        _mm256_or_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(k0), lane_k),
+                        _mm256_cmpgt_epi32(lane_k, _mm256_set1_epi32(k1))),
+        _mm256_set1_epi32(-1)));
+    uint32_t* run = vox + (kb >> 3) * brick_stride;
+    const __m256 kf = _mm256_cvtepi32_ps(lane_k);
+    const __m256 px = _mm256_fmadd_ps(kf, bx, ax);
+    const __m256 py = _mm256_fmadd_ps(kf, by, ay);
+    const __m256 pz = _mm256_fmadd_ps(kf, bz, az);
+    const __m256 inv_z = _mm256_div_ps(one, pz);
+    const __m256 xn = _mm256_mul_ps(px, inv_z), yn = _mm256_mul_ps(py, inv_z);
+    __m256i u = _mm256_cvttps_epi32(_mm256_fmadd_ps(fx, xn, cxh));
+    __m256i v = _mm256_cvttps_epi32(_mm256_fmadd_ps(fy, yn, cyh));
+    u = _mm256_min_epi32(_mm256_max_epi32(u, zero_i), wmax);
+    v = _mm256_min_epi32(_mm256_max_epi32(v, zero_i), hmax);
+    const __m256i idx = _mm256_add_epi32(_mm256_mullo_epi32(v, stride), u);
+    const __m256 d = _mm256_i32gather_ps(dep, idx, 4);
+    const __m256 ray = _mm256_sqrt_ps(_mm256_fmadd_ps(xn, xn, _mm256_fmadd_ps(yn, yn, one)));
+    const __m256 sdf = _mm256_mul_ps(_mm256_sub_ps(d, pz), ray);
+    const __m256 update = _mm256_and_ps(
+        in_range, _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ),
+                                _mm256_cmp_ps(sdf, neg_mu, _CMP_GE_OQ)));
+    const int update_bits = _mm256_movemask_ps(update);
+    if (update_bits == 0) continue;
+    const __m256 tsdf = _mm256_min_ps(one, _mm256_mul_ps(sdf, inv_mu));
+    const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
+    const __m256i ow = _mm256_srli_epi32(old, 16);
+    const __m256 ot = _mm256_mul_ps(
+        _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(old, 16), 16)), inv_scale);
+    const __m256i nw = _mm256_min_epi32(_mm256_add_epi32(ow, one_i), maxw);
+    const __m256 owf = _mm256_cvtepi32_ps(ow);
+    const __m256 nt = _mm256_div_ps(_mm256_fmadd_ps(ot, owf, tsdf), _mm256_add_ps(owf, one));
+    const __m256i ti = _mm256_cvtps_epi32(_mm256_mul_ps(nt, scale));  // round to nearest even
+    const __m256i packed =
+        _mm256_or_si256(_mm256_and_si256(ti, low16), _mm256_slli_epi32(nw, 16));
+    const __m256i out = _mm256_blendv_epi8(old, packed, _mm256_castps_si256(update));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), out);
+    const int near_bits = _mm256_movemask_ps(_mm256_and_ps(update, _mm256_cmp_ps(sdf, mu, _CMP_LT_OQ)));
+    if (near_bits != 0) {
+      blocks[kb >> TsdfVolume::kBlockShift] = 1;  // the run is one brick
+    }
+  }
+#else
+  // Voxel k lives at vox[(k >> 3) * brick_stride + (k & 7)].
+  const auto at = [&](int k) -> uint32_t& { return vox[(k >> 3) * brick_stride + (k & 7)]; };
+  for (int k = k0; k <= k1; ++k) {
+    bool near;
+    at(k) = UpdateVoxel(c, dep, k, at(k), near);
+    if (near) blocks[k >> TsdfVolume::kBlockShift] = 1;
+  }
+#endif
+}
+
+}  // namespace
+
+void FrustumColumnRange(const Eigen::Vector3f& a, const Eigen::Vector3f& b,
+                        const Intrinsics& intrinsics, float near_m, float far_m, int dim_z,
+                        int& k0, int& k1) {
+  const float fx = static_cast<float>(intrinsics.fx), fy = static_cast<float>(intrinsics.fy);
+  const float cx = static_cast<float>(intrinsics.cx), cy = static_cast<float>(intrinsics.cy);
+  const float umax = intrinsics.width - 0.5f, vmax = intrinsics.height - 0.5f;
+  float lo = 0, hi = static_cast<float>(dim_z - 1);
+  ClipLinear(a.z() - near_m, b.z(), lo, hi);                 // pz >= near
+  ClipLinear(far_m - a.z(), -b.z(), lo, hi);                 // pz <= far
+  ClipLinear(fx * a.x() + (cx + 0.5f) * a.z(), fx * b.x() + (cx + 0.5f) * b.z(), lo, hi);  // u >= -0.5
+  ClipLinear((umax - cx) * a.z() - fx * a.x(), (umax - cx) * b.z() - fx * b.x(), lo, hi);  // u <= w-0.5
+  ClipLinear(fy * a.y() + (cy + 0.5f) * a.z(), fy * b.y() + (cy + 0.5f) * b.z(), lo, hi);
+  ClipLinear((vmax - cy) * a.z() - fy * a.y(), (vmax - cy) * b.z() - fy * b.y(), lo, hi);
+  if (!(lo <= hi)) {
+    k0 = 1;
+    k1 = 0;
+    return;
+  }
+  k0 = std::max(0, static_cast<int>(std::ceil(lo)));
+  k1 = std::min(dim_z - 1, static_cast<int>(std::floor(hi)));
+}
+
+IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& intrinsics,
+                                const Rigid3d& world_from_cam, float max_depth_m,
+                                const IntegrationOptions& options, TsdfVolume& volume) {
+  options.Check();
+  FF_CHECK(depth.width() == intrinsics.width && depth.height() == intrinsics.height,
+           "IntegrateDepth: depth is ", depth.width(), "x", depth.height(), ", intrinsics say ",
+           intrinsics.width, "x", intrinsics.height);
+  IntegrationStats stats;
+  if (!(max_depth_m > 0)) return stats;
+
+  const Eigen::Vector3i dims = volume.dims();
+  const float vs = volume.voxel_size();
+  const float mu = options.truncation_m;
+  const float inv_mu = 1.0f / mu;
+  const Rigid3f cam_from_world = world_from_cam.inverse().cast<float>();
+  const Eigen::Matrix3f R = cam_from_world.rotation_matrix();
+  const Eigen::Vector3f b = R.col(2) * vs;  // camera-frame step per k
+  const float fx = static_cast<float>(intrinsics.fx), fy = static_cast<float>(intrinsics.fy);
+  const float cx = static_cast<float>(intrinsics.cx), cy = static_cast<float>(intrinsics.cy);
+  const int w = intrinsics.width, h = intrinsics.height;
+  const float* dep = depth.data();
+  const std::ptrdiff_t dstride = depth.stride();
+  const int max_weight = options.max_weight;
+  const float far_m = max_depth_m + mu;
+  constexpr float kNear = 0.05f;
+
+  std::size_t visited = 0;
+  // Chunks of 8 slabs: one block row each, so no two threads mark the same occupancy block.
+#pragma omp parallel for schedule(dynamic, TsdfVolume::kBlockSize) reduction(+ : visited)
+  for (int i = 0; i < dims.x(); ++i) {
+    for (int j = 0; j < dims.y(); ++j) {
+      const Eigen::Vector3f a = cam_from_world * volume.VoxelCenter(i, j, 0);
+      int k0, k1;
+      FrustumColumnRange(a, b, intrinsics, kNear, far_m, dims.z(), k0, k1);
+      if (k0 > k1) continue;
+      visited += static_cast<std::size_t>(k1 - k0 + 1);
+      uint32_t* vox = volume.data() + volume.Index(i, j, 0);
+      const std::ptrdiff_t brick_stride = TsdfVolume::kBrickVoxels;
+      const ColumnParams c{a.x(), a.y(), a.z(), b.x(), b.y(), b.z(), fx, fy, cx, cy, w, h,
+                           dstride, mu, inv_mu, max_weight};
+      IntegrateColumn(c, dep, vox, brick_stride, k0, k1, volume.block_column(i, j));
+    }
+  }
+  stats.voxels_visited = visited;
+  return stats;
+}
+
+}  // namespace ff::fusion

@@ -1,0 +1,247 @@
+#include "ff/fusion/raycast.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "ff/core/error.h"
+#include "ff/core/parallel.h"
+
+namespace ff::fusion {
+
+namespace {
+
+// Entry and exit distances of the ray o + t d through the box [lo, hi]; false when it misses.
+bool IntersectBox(const Eigen::Vector3f& o, const Eigen::Vector3f& d, const Eigen::Vector3f& lo,
+                  const Eigen::Vector3f& hi, float& t0, float& t1) {
+  t0 = 0;
+  t1 = std::numeric_limits<float>::max();
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d[a]) < 1e-12f) {
+      if (o[a] < lo[a] || o[a] > hi[a]) return false;
+      continue;
+    }
+    const float inv = 1.0f / d[a];
+    float ta = (lo[a] - o[a]) * inv, tb = (hi[a] - o[a]) * inv;
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+  }
+  return t0 <= t1;
+}
+
+struct RayHit {
+  Eigen::Vector3f point;
+  Eigen::Vector3f normal;
+  float t;
+};
+
+// Marches one ray; Listing 4 without the compositing terms. The march runs in voxel units
+// (s = distance / voxel size, g = grid position with voxel (i, j, k) spanning [i, i + 1)) so a
+// step costs a few multiplies and one or eight loads.
+bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vector3f& d,
+              float t_start, float t_end, float mu, float step_fraction, RayHit& hit) {
+  const float vs = vol.voxel_size();
+  const float inv_vs = 1.0f / vs;
+  const Eigen::Vector3f og = (o - vol.origin()) * inv_vs;
+  const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f);
+  const Eigen::Vector3i& dims = vol.dims();
+  const float mu_v = mu * inv_vs;
+  const float far_step = std::max(1.0f, mu_v * step_fraction - 1.0f);
+  constexpr float kBlock = static_cast<float>(TsdfVolume::kBlockSize);
+  // Per axis: distance (in s) to the next block boundary is (boundary - g) * inv_d.
+  Eigen::Vector3f inv_d;
+  for (int a = 0; a < 3; ++a) inv_d[a] = std::abs(d[a]) > 1e-12f ? 1.0f / d[a] : 1e30f;
+  float s = t_start * inv_vs;
+  const float s_end = t_end * inv_vs;
+  bool prev_valid = false;
+  float prev_s = 0, prev_f = 0;
+  while (s < s_end) {
+    const Eigen::Vector3f g = og + s * d;
+    const int gi = static_cast<int>(g.x()), gj = static_cast<int>(g.y()), gk = static_cast<int>(g.z());
+    if (g.x() < 0 || g.y() < 0 || g.z() < 0 || gi >= dims.x() || gj >= dims.y() || gk >= dims.z())
+      break;
+    const int bi = gi >> TsdfVolume::kBlockShift, bj = gj >> TsdfVolume::kBlockShift,
+              bk = gk >> TsdfVolume::kBlockShift;
+    if (!vol.block_occupied(bi, bj, bk)) {
+      // Jump to where the ray leaves this block.
+      float ds = 1e30f;
+      const int b[3] = {bi, bj, bk};
+      for (int a = 0; a < 3; ++a) {
+        const float boundary = (b[a] + (d[a] > 0 ? 1 : 0)) * kBlock;
+        if (std::abs(d[a]) > 1e-12f) ds = std::min(ds, (boundary - g[a]) * inv_d[a]);
+      }
+      s += std::max(ds, 0.0f) + 1e-3f;
+      prev_valid = false;
+      continue;
+    }
+    // The nearest voxel (one load) decides the step far from the surface; trilinear samples
+    // (eight loads) are taken only inside the truncation band.
+    const uint32_t nearest = vol.at(gi, gj, gk);
+    if (VoxelWeight(nearest) == 0) {
+      prev_valid = false;
+      s += 1.0f;
+      continue;
+    }
+    if (VoxelTsdf(nearest) >= 1.0f && !(prev_valid && prev_f < 1.0f)) {
+      // At least mu from the surface at the voxel centre, which is within sqrt(3)/2 voxels of g.
+      prev_valid = false;
+      s += far_step;
+      continue;
+    }
+    float f;
+    if (!vol.SampleTrilinearGrid(g - half, f)) {
+      prev_valid = false;
+      s += 1.0f;
+      continue;
+    }
+    if (f < 0) {
+      if (!prev_valid || prev_f <= 0) return false;  // entered from behind a surface
+      // Zero crossing between the two samples: linear interpolation, then two regula-falsi
+      // steps on trilinear samples (the TSDF is not linear across several voxels).
+      float sa = prev_s, fa = prev_f, sb = s, fb = f;
+      float sc = sa + fa * (sb - sa) / (fa - fb);
+      for (int it = 0; it < 2; ++it) {
+        float fc;
+        if (!vol.SampleTrilinearGrid(og + sc * d - half, fc)) break;
+        if (fc > 0) {
+          sa = sc;
+          fa = fc;
+        } else {
+          sb = sc;
+          fb = fc;
+        }
+        sc = sa + fa * (sb - sa) / (fa - fb);
+      }
+      const float tc = sc * vs;
+      const Eigen::Vector3f pc = o + tc * d;
+      Eigen::Vector3f grad;
+      if (!vol.Gradient(pc, grad)) return false;
+      const float len = grad.norm();
+      if (!(len > 0)) return false;
+      hit.point = pc;
+      hit.normal = grad / len;
+      hit.t = tc;
+      return true;
+    }
+    prev_valid = true;
+    prev_s = s;
+    prev_f = f;
+    s += std::max(1.0f, f * mu_v * step_fraction);
+  }
+  return false;
+}
+
+}  // namespace
+
+void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid3d& world_from_cam,
+             float truncation_m, const RaycastOptions& options, ModelMaps& out,
+             const Image<float>* start_hint) {
+  intrinsics.Check();
+  options.Check();
+  FF_CHECK(start_hint == nullptr ||
+               (start_hint->width() == intrinsics.width && start_hint->height() == intrinsics.height),
+           "Raycast: start hint size does not match the intrinsics");
+  const int w = intrinsics.width, h = intrinsics.height;
+  out.vertices.resize(w, h);
+  out.normals.resize(w, h);
+  out.depth.resize(w, h);
+  out.intrinsics = intrinsics;
+  out.world_from_cam = world_from_cam;
+  const Rigid3f wc = world_from_cam.cast<float>();
+  const Eigen::Matrix3f R = wc.rotation_matrix();
+  const Eigen::Vector3f o = wc.translation();
+  // Trilinear needs a full voxel of margin: keep rays inside the centres' hull.
+  const float vs = volume.voxel_size();
+  const Eigen::Vector3f lo = volume.origin() + Eigen::Vector3f::Constant(0.5f * vs);
+  const Eigen::Vector3f hi = volume.origin() + volume.extent() - Eigen::Vector3f::Constant(0.5f * vs);
+  const Eigen::Vector3f r_z = R.col(2);  // camera z in world, for the depth of each hit
+
+  ParallelForDynamic(0, h, 4, [&](int y) {
+    Eigen::Vector3f* vrow = out.vertices.row(y);
+    Eigen::Vector3f* nrow = out.normals.row(y);
+    float* drow = out.depth.row(y);
+    for (int x = 0; x < w; ++x) {
+      const Eigen::Vector3f ray_cam = intrinsics.unproject(static_cast<float>(x), static_cast<float>(y), 1.0f);
+      const float ray_len = ray_cam.norm();
+      const Eigen::Vector3f d = R * (ray_cam / ray_len);
+      float t0, t1;
+      RayHit hit;
+      bool ok = IntersectBox(o, d, lo, hi, t0, t1);
+      if (ok) {
+        // near/far are depths (z); convert to distances along this ray.
+        t0 = std::max(t0, options.near_m * ray_len);
+        t1 = std::min(t1, options.far_m * ray_len);
+        if (start_hint != nullptr) {
+          const float hint = (*start_hint)(x, y);
+          if (hint > 0) t0 = std::max(t0, (hint - options.hint_margin_m) * ray_len);
+        }
+        ok = t0 < t1 && MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction, hit);
+      }
+      if (ok) {
+        vrow[x] = hit.point;
+        nrow[x] = hit.normal;
+        drow[x] = (hit.point - o).dot(r_z);
+      } else {
+        vrow[x].setZero();
+        nrow[x].setZero();
+        drow[x] = 0.0f;
+      }
+    }
+  });
+}
+
+void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,
+                        Image<float>& hint) {
+  FF_CHECK(live_depth.width() == previous_depth.width() &&
+               live_depth.height() == previous_depth.height(),
+           "ComputeRaycastHint: size mismatch");
+  hint.resize(live_depth.width(), live_depth.height());
+  ParallelFor(0, live_depth.height(), [&](int y) {
+    const float* a = live_depth.row(y);
+    const float* b = previous_depth.row(y);
+    float* h = hint.row(y);
+    for (int x = 0; x < live_depth.width(); ++x)
+      h[x] = (a[x] > 0 && b[x] > 0) ? std::min(a[x], b[x]) : 0.0f;
+  });
+}
+
+void ShadePhong(const ModelMaps& maps, Image<Rgb8>& out) {
+  const int w = maps.depth.width(), h = maps.depth.height();
+  out.resize(w, h);
+  const Eigen::Vector3f eye = maps.world_from_cam.translation().cast<float>();
+  ParallelFor(0, h, [&](int y) {
+    for (int x = 0; x < w; ++x) {
+      if (maps.depth(x, y) <= 0) {
+        out(x, y) = Rgb8{0, 0, 0};
+        continue;
+      }
+      const Eigen::Vector3f& p = maps.vertices(x, y);
+      const Eigen::Vector3f& n = maps.normals(x, y);
+      const Eigen::Vector3f l = (eye - p).normalized();  // light at the camera
+      const float diffuse = std::max(0.0f, n.dot(l));
+      const Eigen::Vector3f hvec = l;                   // viewer == light: half vector = l
+      const float specular = std::pow(std::max(0.0f, n.dot(hvec)), 32.0f);
+      const float c = std::min(1.0f, 0.15f + 0.7f * diffuse + 0.25f * specular);
+      const auto g = static_cast<uint8_t>(c * 255.0f + 0.5f);
+      out(x, y) = Rgb8{g, g, static_cast<uint8_t>(std::min(255.0f, g * 1.05f))};
+    }
+  });
+}
+
+void ShadeNormals(const ModelMaps& maps, Image<Rgb8>& out) {
+  const int w = maps.depth.width(), h = maps.depth.height();
+  out.resize(w, h);
+  ParallelFor(0, h, [&](int y) {
+    for (int x = 0; x < w; ++x) {
+      if (maps.depth(x, y) <= 0) {
+        out(x, y) = Rgb8{0, 0, 0};
+        continue;
+      }
+      const Eigen::Vector3f c = (maps.normals(x, y) + Eigen::Vector3f::Ones()) * 127.5f;
+      out(x, y) = Rgb8{static_cast<uint8_t>(c.x()), static_cast<uint8_t>(c.y()),
+                       static_cast<uint8_t>(c.z())};
+    }
+  });
+}
+
+}  // namespace ff::fusion

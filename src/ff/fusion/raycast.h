@@ -1,0 +1,51 @@
+// Step 4 of KinectFusion (thesis 5.2.3, Listing 4): raycasting the TSDF.
+//
+// Rays march from the camera, jump over empty 8^3 blocks, take steps proportional to the TSDF
+// in free space, and refine the zero crossing by linear interpolation of trilinear samples;
+// normals come from the TSDF gradient. Output: world-frame vertex and normal maps (the model
+// that the next frame's ICP aligns to) and shaded renders from any pose.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "ff/core/depth_processing.h"
+#include "ff/core/image.h"
+#include "ff/core/intrinsics.h"
+#include "ff/core/rigid3.h"
+#include "ff/fusion/options.h"
+#include "ff/fusion/tsdf_volume.h"
+
+namespace ff::fusion {
+
+/// The model as seen from one pose: world-frame points and normals (z = 0 / zero = no hit) and
+/// the camera-frame depth of each hit (0 = no hit).
+struct ModelMaps {
+  VertexMap vertices;  // world frame
+  NormalMap normals;   // world frame, unit, facing the camera
+  Image<float> depth;  // camera-frame z, metres
+  Intrinsics intrinsics;
+  Rigid3d world_from_cam;
+};
+
+/// Casts one ray per pixel of `intrinsics` (pinhole) from `world_from_cam` into `volume`.
+/// `truncation_m` must be the integration truncation (it scales the free-space steps).
+/// `start_hint` (optional, same size as the output, depth in metres, 0 = none) says where each
+/// ray's surface is expected (the live measurement, or the previous raycast): the ray then
+/// starts `options.hint_margin_m` before it instead of at the volume's entry. A surface more
+/// than the margin in front of the hint is missed for that frame (the ray enters from behind
+/// and reports no hit), so the pipeline passes the nearer of measurement and previous model.
+void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid3d& world_from_cam,
+             float truncation_m, const RaycastOptions& options, ModelMaps& out,
+             const Image<float>* start_hint = nullptr);
+
+/// The tracking raycast's start hint: per pixel the nearer of the live depth and the previous
+/// raycast's depth, 0 (march the whole ray) where either is missing so nothing new is missed.
+void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,
+                        Image<float>& hint);
+
+/// Phong shading of model maps with a light at the camera (grey material), 8-bit RGB.
+void ShadePhong(const ModelMaps& maps, Image<Rgb8>& out);
+/// Normals as colours ((n + 1) / 2), the usual KinectFusion debug view.
+void ShadeNormals(const ModelMaps& maps, Image<Rgb8>& out);
+
+}  // namespace ff::fusion

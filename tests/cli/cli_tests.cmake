@@ -1,0 +1,109 @@
+# CLI tests of `freeform info` and `freeform eval trajectory`: bad input (missing path, corrupt
+# or truncated PNG, wrong image size, empty or malformed list, unknown scheme, nonsense option
+# values) must give exit code 2, one line on stderr naming the file and the problem, and no
+# partial output file; plus the done-when checks on the shared TUM data.
+# Included from tests/CMakeLists.txt when the freeform target exists.
+
+add_executable(ff_cli_fixtures ${CMAKE_CURRENT_LIST_DIR}/make_fixtures.cc)
+target_link_libraries(ff_cli_fixtures PRIVATE ff::io)
+ff_set_flags(ff_cli_fixtures)
+set_target_properties(ff_cli_fixtures PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+
+set(_ff_cli_scratch ${CMAKE_BINARY_DIR}/test_scratch/cli)
+set(_ff_cli_data ${PROJECT_SOURCE_DIR}/../shared/data)
+add_test(NAME cli_fixtures COMMAND ff_cli_fixtures ${_ff_cli_scratch})
+set_tests_properties(cli_fixtures PROPERTIES FIXTURES_SETUP ff_cli_inputs LABELS cli)
+
+# ff_cli_test(NAME ARGS a|b|c [RC 2] [STDERR re] [STDOUT re] [NO_FILE path] [JSON_BELOW k=v|...]
+#             [REQUIRE path])
+function(ff_cli_test name)
+  cmake_parse_arguments(ARG "" "ARGS;RC;STDERR;STDOUT;NO_FILE;JSON_BELOW;REQUIRE" "" ${ARGN})
+  if(NOT DEFINED ARG_RC)
+    set(ARG_RC 2)
+  endif()
+  set(defs -DFF_EXE=$<TARGET_FILE:freeform> "-DFF_ARGS=${ARG_ARGS}" -DFF_EXPECT_RC=${ARG_RC})
+  foreach(opt STDERR STDOUT NO_FILE JSON_BELOW REQUIRE)
+    if(DEFINED ARG_${opt})
+      set(var ${opt})
+      if(opt STREQUAL "STDERR" OR opt STREQUAL "STDOUT")
+        set(var ${opt}_REGEX)
+      elseif(opt STREQUAL "REQUIRE")
+        set(var REQUIRE_PATH)
+      endif()
+      list(APPEND defs "-DFF_${var}=${ARG_${opt}}")
+    endif()
+  endforeach()
+  add_test(NAME cli_${name} COMMAND ${CMAKE_COMMAND} ${defs} -P ${CMAKE_CURRENT_FUNCTION_LIST_DIR}/check_cli.cmake)
+  set_tests_properties(cli_${name} PROPERTIES FIXTURES_REQUIRED ff_cli_inputs LABELS cli TIMEOUT 120
+                       SKIP_REGULAR_EXPRESSION "SKIP: shared data")
+endfunction()
+
+set(S ${_ff_cli_scratch})
+set(E "^freeform: error: ")
+
+# --- freeform info: bad input ---
+ff_cli_test(info_missing_dir ARGS "info|tum:${S}/no_such_dir"
+            STDERR "${E}.*no_such_dir: no such directory")
+ff_cli_test(info_not_a_sequence ARGS "info|tum:${S}/traj"
+            STDERR "${E}.*traj: not a TUM sequence folder \\(no depth.txt\\)")
+ff_cli_test(info_truncated_png ARGS "info|tum:${S}/tum_truncated"
+            STDERR "${E}.*tum_truncated/depth/11.000000.png: truncated or corrupt PNG data")
+ff_cli_test(info_text_as_png ARGS "info|tum:${S}/tum_textpng"
+            STDERR "${E}.*tum_textpng/depth/10.000000.png: not a PNG file")
+ff_cli_test(info_wrong_size ARGS "info|tum:${S}/tum_wrongsize"
+            STDERR "${E}.*tum_wrongsize/depth/10.000000.png: depth image is 320x240 but the calibration is 640x480")
+ff_cli_test(info_empty_list ARGS "info|tum:${S}/tum_empty"
+            STDERR "${E}.*tum_empty/depth.txt: empty list file")
+ff_cli_test(info_malformed_list ARGS "info|tum:${S}/tum_malformed"
+            STDERR "${E}.*tum_malformed/depth.txt:2: expected 'timestamp path'")
+ff_cli_test(info_unknown_scheme ARGS "info|kinect9:${S}/tum_ok"
+            STDERR "${E}.*unknown source scheme 'kinect9' \\(known schemes: .*tum")
+ff_cli_test(info_no_scheme ARGS "info|${S}/tum_ok"
+            STDERR "${E}.*not a source URI; write SCHEME:LOCATION, e.g. tum:${S}/tum_ok")
+ff_cli_test(info_bad_query ARGS "info|tum:${S}/tum_ok?depth_factor=-1"
+            STDERR "${E}.*depth_factor must be positive")
+ff_cli_test(info_unknown_query_key ARGS "info|tum:${S}/tum_ok?depth_factr=1000"
+            STDERR "${E}.*unknown key 'depth_factr'")
+ff_cli_test(info_negative_max_frames ARGS "info|--max-frames|-3|tum:${S}/tum_ok"
+            STDERR "${E}--max-frames must be >= 0")
+ff_cli_test(info_7scenes_missing ARGS "info|7scenes:${S}/tum_ok"
+            STDERR "${E}.*tum_ok: not a 7-Scenes sequence folder")
+
+# --- freeform info: good input ---
+ff_cli_test(info_tiny_ok ARGS "info|tum:${S}/tum_ok" RC 0
+            STDOUT "\"depth_frames\": 3,.*\"duration_s\": 2\\.0")
+ff_cli_test(info_tum_fr1_xyz ARGS "info|tum:${_ff_cli_data}/tum_fr1_xyz" RC 0
+            REQUIRE ${_ff_cli_data}/tum_fr1_xyz
+            STDOUT "\"depth_frames\": 798,.*\"duration_s\": 26\\.59")
+
+# --- freeform eval trajectory: bad input, never a partial --out file ---
+set(OUT ${S}/report.json)
+ff_cli_test(eval_negative_max_diff
+            ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/gt.txt|--max-diff|-1|--out|${OUT}"
+            STDERR "${E}--max-diff must be >= 0 seconds, got -1" NO_FILE ${OUT})
+ff_cli_test(eval_zero_rpe_delta
+            ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/gt.txt|--rpe-delta|0|--out|${OUT}"
+            STDERR "${E}--rpe-delta must be > 0 seconds" NO_FILE ${OUT})
+ff_cli_test(eval_missing_gt
+            ARGS "eval|trajectory|--gt|${S}/traj/nope.txt|--est|${S}/traj/gt.txt|--out|${OUT}"
+            STDERR "${E}.*traj/nope.txt: no such file" NO_FILE ${OUT})
+ff_cli_test(eval_malformed_gt
+            ARGS "eval|trajectory|--gt|${S}/traj/gt_bad.txt|--est|${S}/traj/gt.txt|--out|${OUT}"
+            STDERR "${E}.*traj/gt_bad.txt:3: expected 'timestamp tx ty tz qx qy qz qw'" NO_FILE ${OUT})
+ff_cli_test(eval_empty_est
+            ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/empty.txt|--out|${OUT}"
+            STDERR "${E}.*traj/empty.txt: no poses" NO_FILE ${OUT})
+ff_cli_test(eval_no_matches
+            ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/est_other_clock.txt|--out|${OUT}"
+            STDERR "${E}only 0 of 200 estimated poses have ground truth" NO_FILE ${OUT})
+ff_cli_test(eval_out_dir_missing
+            ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/gt.txt|--out|${S}/no/dir/r.json"
+            STDERR "${E}.*no/dir/r.json: cannot create file" NO_FILE ${S}/no/dir/r.json)
+
+# --- freeform eval trajectory: good input ---
+ff_cli_test(eval_self_is_zero ARGS "eval|trajectory|--gt|${S}/traj/gt.txt|--est|${S}/traj/gt.txt" RC 0
+            STDOUT "\"poses_matched\": 200" JSON_BELOW "ate_m.rmse=1e-9|ate_m.max=1e-9|rpe.trans_rmse_mps=1e-9")
+ff_cli_test(eval_tum_gt_self
+            ARGS "eval|trajectory|--gt|${_ff_cli_data}/tum_fr1_xyz/groundtruth.txt|--est|${_ff_cli_data}/tum_fr1_xyz/groundtruth.txt"
+            RC 0 REQUIRE ${_ff_cli_data}/tum_fr1_xyz
+            STDOUT "\"poses_matched\": 3000" JSON_BELOW "ate_m.rmse=1e-9|rpe.trans_rmse_mps=1e-9")
