@@ -63,7 +63,7 @@ struct RaycastOptions {
   float step_fraction = 0.8f;      // free-space step = fraction * tsdf * truncation
   // Tracking raycasts start this far before the expected surface (nearer of the live depth and
   // the previous raycast); covers a frame's motion plus sensor noise.
-  float hint_margin_m = 0.15f;
+  float hint_margin_m = 0.10f;
   bool use_start_hint = true;      // false: every ray marches from the volume's entry
   void Check() const;
 };

@@ -114,8 +114,19 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       }
       const float tc = sc * vs;
       const Eigen::Vector3f pc = o + tc * d;
+      // Normal from the TSDF gradient: central differences of trilinear samples one voxel
+      // apart, written out here so the grid position is computed once.
+      const Eigen::Vector3f gc = og + sc * d - half;
       Eigen::Vector3f grad;
-      if (!vol.Gradient(pc, grad)) return false;
+      bool ok = true;
+      for (int a = 0; a < 3 && ok; ++a) {
+        Eigen::Vector3f e = Eigen::Vector3f::Zero();
+        e[a] = 1.0f;
+        float f1 = 0, f0 = 0;
+        ok = vol.SampleTrilinearGrid(gc + e, f1) && vol.SampleTrilinearGrid(gc - e, f0);
+        grad[a] = f1 - f0;
+      }
+      if (!ok) return false;
       const float len = grad.norm();
       if (!(len > 0)) return false;
       hit.point = pc;
@@ -200,8 +211,11 @@ void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float
     const float* a = live_depth.row(y);
     const float* b = previous_depth.row(y);
     float* h = hint.row(y);
-    for (int x = 0; x < live_depth.width(); ++x)
-      h[x] = (a[x] > 0 && b[x] > 0) ? std::min(a[x], b[x]) : 0.0f;
+    for (int x = 0; x < live_depth.width(); ++x) {
+      const float la = a[x] > 0 ? a[x] : 1e30f, lb = b[x] > 0 ? b[x] : 1e30f;
+      const float m = std::min(la, lb);
+      h[x] = m < 1e29f ? m : 0.0f;
+    }
   });
 }
 

@@ -39,7 +39,7 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
              const Image<float>* start_hint = nullptr);
 
 /// The tracking raycast's start hint: per pixel the nearer of the live depth and the previous
-/// raycast's depth, 0 (march the whole ray) where either is missing so nothing new is missed.
+/// raycast's depth (whichever exists), 0 (march the whole ray) where both are missing.
 void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,
                         Image<float>& hint);
 
