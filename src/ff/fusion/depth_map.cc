@@ -53,13 +53,33 @@ void DepthConverter::Convert(ImageView<const float> raw_depth, const Intrinsics&
   pinhole.distortion = Distortion{};
   if (options.undistort && !intrinsics.distortion.is_zero()) {
     if (!have_maps_ || !SameCalibration(cached_, intrinsics)) {
-      intrinsics.UndistortMaps(map_x_, map_y_);
+      // Nearest-neighbour undistortion as a per-pixel source index, built once per calibration.
+      Image<float> map_x, map_y;
+      intrinsics.UndistortMaps(map_x, map_y);
+      remap_index_.resize(w, h);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const int sx = static_cast<int>(std::floor(map_x(x, y) + 0.5f));
+          const int sy = static_cast<int>(std::floor(map_y(x, y) + 0.5f));
+          remap_index_(x, y) = (sx >= 0 && sy >= 0 && sx < w && sy < h)
+                                   ? static_cast<int32_t>(sy * raw_depth.stride() + sx)
+                                   : -1;
+        }
       cached_ = intrinsics;
+      cached_stride_ = raw_depth.stride();
       have_maps_ = true;
     }
-    clipped_.resize(w, h);
-    ClipDepth(raw_depth, clipped_, options.min_depth_m, options.max_depth_m);
-    RemapNearest(clipped_, map_x_, map_y_, out.raw);
+    FF_CHECK(raw_depth.stride() == cached_stride_, "depth conversion: the depth image's row stride changed");
+    const float min_m = options.min_depth_m, max_m = options.max_depth_m;
+    const float* src = raw_depth.data();
+    ParallelFor(0, h, [&](int y) {
+      const int32_t* idx = remap_index_.row(y);
+      float* dst = out.raw.row(y);
+      for (int x = 0; x < w; ++x) {
+        const float z = idx[x] >= 0 ? src[idx[x]] : 0.0f;
+        dst[x] = (z >= min_m && z <= max_m) ? z : 0.0f;  // false for NaN
+      }
+    });
   } else {
     ClipDepth(raw_depth, out.raw, options.min_depth_m, options.max_depth_m);
   }

@@ -42,8 +42,8 @@ class DepthConverter {
  private:
   Intrinsics cached_;
   bool have_maps_ = false;
-  Image<float> map_x_, map_y_;
-  Image<float> clipped_;        // range-clipped raw depth before undistortion
+  Image<int32_t> remap_index_;  // undistorted pixel -> source pixel index (-1: outside)
+  std::ptrdiff_t cached_stride_ = 0;
   Image<float> filtered_full_;  // bilateral output, swapped into the pyramid
 };
 

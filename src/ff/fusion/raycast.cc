@@ -167,35 +167,41 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
   const Eigen::Vector3f hi = volume.origin() + volume.extent() - Eigen::Vector3f::Constant(0.5f * vs);
   const Eigen::Vector3f r_z = R.col(2);  // camera z in world, for the depth of each hit
 
-  ParallelForDynamic(0, h, 4, [&](int y) {
-    Eigen::Vector3f* vrow = out.vertices.row(y);
-    Eigen::Vector3f* nrow = out.normals.row(y);
-    float* drow = out.depth.row(y);
-    for (int x = 0; x < w; ++x) {
-      const Eigen::Vector3f ray_cam = intrinsics.unproject(static_cast<float>(x), static_cast<float>(y), 1.0f);
-      const float ray_len = ray_cam.norm();
-      const Eigen::Vector3f d = R * (ray_cam / ray_len);
-      float t0, t1;
-      RayHit hit;
-      bool ok = IntersectBox(o, d, lo, hi, t0, t1);
-      if (ok) {
-        // near/far are depths (z); convert to distances along this ray.
-        t0 = std::max(t0, options.near_m * ray_len);
-        t1 = std::min(t1, options.far_m * ray_len);
-        if (start_hint != nullptr) {
-          const float hint = (*start_hint)(x, y);
-          if (hint > 0) t0 = std::max(t0, (hint - options.hint_margin_m) * ray_len);
+  // 8x8 pixel tiles: neighbouring rays walk the same bricks, so a tile's samples hit cache.
+  constexpr int kTile = 8;
+  const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
+  ParallelForDynamic(0, tiles_x * tiles_y, 8, [&](int tile) {
+    const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
+    for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
+      for (int x = x0; x < std::min(x0 + kTile, w); ++x) {
+        const Eigen::Vector3f ray_cam =
+            intrinsics.unproject(static_cast<float>(x), static_cast<float>(y), 1.0f);
+        const float ray_len = ray_cam.norm();
+        const Eigen::Vector3f d = R * (ray_cam / ray_len);
+        float t0, t1;
+        RayHit hit;
+        bool ok = IntersectBox(o, d, lo, hi, t0, t1);
+        if (ok) {
+          // near/far are depths (z); convert to distances along this ray.
+          t0 = std::max(t0, options.near_m * ray_len);
+          t1 = std::min(t1, options.far_m * ray_len);
+          if (start_hint != nullptr) {
+            const float hint = (*start_hint)(x, y);
+            if (hint > 0) t0 = std::max(t0, (hint - options.hint_margin_m) * ray_len);
+            if (hint < 0) ok = false;  // nothing to look for along this ray
+          }
+          ok = ok && t0 < t1 &&
+               MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction, hit);
         }
-        ok = t0 < t1 && MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction, hit);
-      }
-      if (ok) {
-        vrow[x] = hit.point;
-        nrow[x] = hit.normal;
-        drow[x] = (hit.point - o).dot(r_z);
-      } else {
-        vrow[x].setZero();
-        nrow[x].setZero();
-        drow[x] = 0.0f;
+        if (ok) {
+          out.vertices(x, y) = hit.point;
+          out.normals(x, y) = hit.normal;
+          out.depth(x, y) = (hit.point - o).dot(r_z);
+        } else {
+          out.vertices(x, y).setZero();
+          out.normals(x, y).setZero();
+          out.depth(x, y) = 0.0f;
+        }
       }
     }
   });
@@ -214,7 +220,7 @@ void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float
     for (int x = 0; x < live_depth.width(); ++x) {
       const float la = a[x] > 0 ? a[x] : 1e30f, lb = b[x] > 0 ? b[x] : 1e30f;
       const float m = std::min(la, lb);
-      h[x] = m < 1e29f ? m : 0.0f;
+      h[x] = m < 1e29f ? m : -1.0f;
     }
   });
 }

@@ -29,9 +29,10 @@ struct ModelMaps {
 
 /// Casts one ray per pixel of `intrinsics` (pinhole) from `world_from_cam` into `volume`.
 /// `truncation_m` must be the integration truncation (it scales the free-space steps).
-/// `start_hint` (optional, same size as the output, depth in metres, 0 = none) says where each
-/// ray's surface is expected (the live measurement, or the previous raycast): the ray then
-/// starts `options.hint_margin_m` before it instead of at the volume's entry. A surface more
+/// `start_hint` (optional, same size as the output, depth in metres) says where each ray's
+/// surface is expected (the live measurement, or the previous raycast): the ray then starts
+/// `options.hint_margin_m` before it instead of at the volume's entry; 0 = no hint (march the
+/// whole ray), negative = skip the ray (no hit). A surface more
 /// than the margin in front of the hint is missed for that frame (the ray enters from behind
 /// and reports no hit), so the pipeline passes the nearer of measurement and previous model.
 void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid3d& world_from_cam,
@@ -39,7 +40,9 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
              const Image<float>* start_hint = nullptr);
 
 /// The tracking raycast's start hint: per pixel the nearer of the live depth and the previous
-/// raycast's depth (whichever exists), 0 (march the whole ray) where both are missing.
+/// raycast's depth (whichever exists); -1 (skip) where both are missing: ICP pairs each live
+/// vertex with the model pixel it projects to, which lies within a pixel or two of a live
+/// measurement or of last frame's model, so those rays would find nothing ICP uses.
 void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,
                         Image<float>& hint);
 
