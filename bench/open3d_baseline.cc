@@ -61,9 +61,10 @@ struct BaselineOptions {
   std::vector<int> iterations_per_level = {20, 10, 5};
   double depth_diff_max_m = 0.03;
 
-  // TSDF: a 3 m cube at 256^3 resolution gives 3/256 m voxels; truncation 3 cm.
-  double voxel_length_m = 3.0 / 256.0;
-  double sdf_trunc_m = 0.03;
+  // TSDF: the same voxels and truncation as Freeform's defaults (a 2 m cube at 256^3 gives
+  // 2/256 m voxels; truncation 2.5 cm).
+  double voxel_length_m = 2.0 / 256.0;
+  double sdf_trunc_m = 0.025;
   int volume_unit_resolution = 16;  // Open3D default (voxels per hashed block edge)
   int depth_sampling_stride = 4;    // Open3D default (pixels used to allocate blocks)
 };

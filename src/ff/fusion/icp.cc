@@ -110,6 +110,7 @@ TrackingResult TrackCamera(const DepthPyramid& frame, const ModelMaps& model,
   const int levels = static_cast<int>(options.iterations.size());
   IcpSystem last;
   bool solved_any = false;
+  bool ran_finest = false;  // `last` was built at the finest level
   for (int li = levels - 1; li >= 0; --li) {
     const int level = options.base_level + li;
     if (level >= frame.num_levels || frame.vertices[level].empty()) continue;
@@ -117,6 +118,7 @@ TrackingResult TrackCamera(const DepthPyramid& frame, const ModelMaps& model,
       last = BuildIcpSystem(frame.vertices[level], frame.normals[level], T, model,
                             options.max_distance_m, min_cos);
       ++result.iterations;
+      ran_finest = li == 0;
       if (last.inliers < 6) break;
       const Vector6d xi = last.JtJ.ldlt().solve(-last.Jtr);
       if (!xi.allFinite()) break;
@@ -127,9 +129,12 @@ TrackingResult TrackCamera(const DepthPyramid& frame, const ModelMaps& model,
         break;
     }
   }
-  // Judge the final state at the finest level against the converged pose.
-  last = BuildIcpSystem(frame.vertices[options.base_level], frame.normals[options.base_level], T,
-                        model, options.max_distance_m, min_cos);
+  // Judge the result by the finest level's last system (built at the pose before its final,
+  // converged update); when the finest level ran no iteration, build it at the final pose.
+  if (!ran_finest) {
+    last = BuildIcpSystem(frame.vertices[options.base_level], frame.normals[options.base_level],
+                          T, model, options.max_distance_m, min_cos);
+  }
   result.icp_world_from_cam = T;
   result.inlier_ratio = last.valid > 0 ? static_cast<double>(last.inliers) / last.valid : 0.0;
   result.residual_rms_m = last.inliers > 0 ? std::sqrt(last.residual_sq_sum / last.inliers) : 0.0;

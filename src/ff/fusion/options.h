@@ -33,8 +33,8 @@ struct TrackingOptions {
   float max_condition = 1e6f;        // largest / smallest eigenvalue of J^T J; above -> lost
   float max_translation_m = 0.15f;   // implausible jump per frame -> lost
   float max_rotation_deg = 20;       // implausible rotation per frame -> lost
-  float convergence_translation_m = 1e-5f;  // stop iterating a level below this update
-  float convergence_rotation_deg = 1e-3f;
+  float convergence_translation_m = 1e-4f;  // stop iterating a level below this update
+  float convergence_rotation_deg = 5e-3f;
   void Check() const;
 };
 
@@ -63,7 +63,7 @@ struct RaycastOptions {
   float step_fraction = 0.8f;      // free-space step = fraction * tsdf * truncation
   // Tracking raycasts start this far before the expected surface (nearer of the live depth and
   // the previous raycast); covers a frame's motion plus sensor noise.
-  float hint_margin_m = 0.10f;
+  float hint_margin_m = 0.08f;
   bool use_start_hint = true;      // false: every ray marches from the volume's entry
   void Check() const;
 };

@@ -96,11 +96,11 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
     }
     if (f < 0) {
       if (!prev_valid || prev_f <= 0) return false;  // entered from behind a surface
-      // Zero crossing between the two samples: linear interpolation, then two regula-falsi
-      // steps on trilinear samples (the TSDF is not linear across several voxels).
+      // Zero crossing between the two samples: linear interpolation, then one regula-falsi
+      // step on a trilinear sample (the TSDF is not linear across several voxels).
       float sa = prev_s, fa = prev_f, sb = s, fb = f;
       float sc = sa + fa * (sb - sa) / (fa - fb);
-      for (int it = 0; it < 2; ++it) {
+      for (int it = 0; it < 1; ++it) {
         float fc;
         if (!vol.SampleTrilinearGrid(og + sc * d - half, fc)) break;
         if (fc > 0) {
