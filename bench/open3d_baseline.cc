@@ -76,6 +76,7 @@ struct BaselineOptions {
 
 void PrintUsage() {
   std::cerr << "usage: open3d_baseline --tum DIR --out FILE.tum [--max-frames N] [--json FILE.json]\n"
+            << "       open3d_baseline --read-ply FILE.ply\n"
                "  DIR holds depth.txt ('timestamp depth/<ts>.png' per line, '#' lines skipped)\n";
 }
 
@@ -233,7 +234,22 @@ double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::d
 
 }  // namespace
 
+// `open3d_baseline --read-ply FILE`: reads a mesh with Open3D's own PLY reader and prints its
+// vertex and triangle counts as JSON (checks that Freeform's mesh.ply is readable elsewhere).
+int ReadPlyWithOpen3D(const std::string& path) {
+  o3d::geometry::TriangleMesh mesh;
+  if (!o3d::io::ReadTriangleMesh(path, mesh) || mesh.vertices_.empty()) {
+    std::cerr << "open3d_baseline: Open3D could not read a mesh from " << path << "\n";
+    return 2;
+  }
+  std::cout << "{\"file\": \"" << path << "\", \"vertices\": " << mesh.vertices_.size()
+            << ", \"triangles\": " << mesh.triangles_.size()
+            << ", \"has_vertex_normals\": " << (mesh.HasVertexNormals() ? "true" : "false") << "}\n";
+  return 0;
+}
+
 int main(int argc, char** argv) {
+  if (argc == 3 && std::string(argv[1]) == "--read-ply") return ReadPlyWithOpen3D(argv[2]);
   const BaselineOptions o = ParseArgs(argc, argv);
   o3d::utility::SetVerbosityLevel(o3d::utility::VerbosityLevel::Error);
   const std::vector<DepthEntry> entries = ReadDepthList(o.tum_dir, o.max_frames);

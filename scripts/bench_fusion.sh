@@ -30,14 +30,20 @@ O3D="$BUILD/bench/open3d_baseline"
 [[ -x "$O3D" ]] || { echo "bench_fusion: $O3D not built (needs Open3D; ninja -C $BUILD open3d_baseline)" >&2; exit 2; }
 
 OUT=${OUT:-$ROOT/out/bench_fusion}
-DOCS="$ROOT/docs/bench"
+DOCS=${DOCS:-$ROOT/docs/bench}
 mkdir -p "$OUT/ours" "$DOCS"
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 
-echo "== ours: freeform fuse on $DATA (max frames: $MAX_FRAMES)" >&2
-"$FF" fuse --input "tum:$DATA" --out "$OUT/ours" --max-frames "$MAX_FRAMES" --no-mesh --quiet
-echo "== Open3D 0.16 baseline" >&2
-"$O3D" --tum "$DATA" --out "$OUT/open3d.tum" --json "$OUT/open3d.json" --max-frames "$MAX_FRAMES"
+# BF_REUSE=1 rebuilds the report from the outputs of the last run without running the pipelines.
+if [[ ${BF_REUSE:-0} != 1 ]]; then
+  echo "== ours: freeform fuse on $DATA (max frames: $MAX_FRAMES)" >&2
+  "$FF" fuse --input "tum:$DATA" --out "$OUT/ours" --max-frames "$MAX_FRAMES" --quiet
+  echo "== Open3D 0.16 baseline" >&2
+  "$O3D" --tum "$DATA" --out "$OUT/open3d.tum" --json "$OUT/open3d.json" --max-frames "$MAX_FRAMES"
+fi
+
+echo "== our mesh.ply read by Open3D's PLY reader" >&2
+"$O3D" --read-ply "$OUT/ours/mesh.ply" > "$OUT/open3d_read_ply.json"
 
 echo "== ATE" >&2
 "$FF" eval trajectory --gt "$DATA/groundtruth.txt" --est "$OUT/ours/trajectory.tum" > "$OUT/ours_eval.json"
@@ -82,6 +88,8 @@ report = {
         "config": o3d["config"],
     },
     "speed_ratio_ours_over_open3d": ours["fps"] / o3d["fps"] if o3d["fps"] > 0 else None,
+    # Our mesh.ply as written by `freeform fuse` and as read back by Open3D's reader.
+    "mesh_ply": {"written": ours.get("mesh"), "read_by_open3d": load("open3d_read_ply.json")},
     "machine": {"nproc": int(env["BF_NPROC"]), "cpu": env["BF_CPU"],
                 "omp_wait_policy": env.get("OMP_WAIT_POLICY", "")},
     "date": env["BF_DATE"],
@@ -109,6 +117,10 @@ the motion-capture ground truth (`freeform eval trajectory`).
 | Open3D 0.16 legacy RGB-D odometry + ScalableTSDFVolume | {r['open3d']['fps']:.2f} | {mm(r['open3d']['ate_rmse_m'])} |
 
 Speed ratio ours / Open3D: **{r['speed_ratio_ours_over_open3d']:.2f}x**.
+
+Our final mesh.ply ({r['mesh_ply']['written']['vertices']} vertices, {r['mesh_ply']['written']['faces']} faces)
+read back by Open3D's PLY reader: {r['mesh_ply']['read_by_open3d']['vertices']} vertices,
+{r['mesh_ply']['read_by_open3d']['triangles']} triangles.
 
 Open3D baseline (`bench/open3d_baseline.cc`): frame-to-frame `ComputeRGBDOdometry` with the Hybrid
 Jacobian and a flat intensity image (this copy has colour for 50 frames only, so only the depth
