@@ -107,3 +107,15 @@ ff_cli_test(eval_tum_gt_self
             ARGS "eval|trajectory|--gt|${_ff_cli_data}/tum_fr1_xyz/groundtruth.txt|--est|${_ff_cli_data}/tum_fr1_xyz/groundtruth.txt"
             RC 0 REQUIRE ${_ff_cli_data}/tum_fr1_xyz
             STDOUT "\"poses_matched\": 3000" JSON_BELOW "ate_m.rmse=1e-9|rpe.trans_rmse_mps=1e-9")
+
+# --- fuse: bad input fails with one line and writes no trajectory; a tiny run succeeds ---
+ff_cli_test(fuse_missing_dir ARGS "fuse|--input|tum:${S}/no_such_dir|--out|${S}/fuse_missing"
+            STDERR "${E}.*no_such_dir: no such directory" NO_FILE ${S}/fuse_missing)
+ff_cli_test(fuse_bad_resolution ARGS "fuse|--input|sim:room?frames=2|--out|${S}/fuse_res|--resolution|100"
+            STDERR "${E}volume: resolution must be a multiple of 8" NO_FILE ${S}/fuse_res)
+ff_cli_test(fuse_unknown_scheme ARGS "fuse|--input|bogus:x|--out|${S}/fuse_scheme"
+            STDERR "${E}.*unknown source scheme 'bogus'" NO_FILE ${S}/fuse_scheme)
+ff_cli_test(fuse_truncated_png ARGS "fuse|--input|tum:${S}/tum_truncated|--out|${S}/fuse_trunc"
+            STDERR "${E}.*" NO_FILE ${S}/fuse_trunc/trajectory.tum)
+ff_cli_test(fuse_sim_small ARGS "fuse|--input|sim:room?frames=6|--out|${S}/fuse_ok|--quiet"
+            RC 0 STDOUT "fuse: 6 frames \\(6 tracked, 0 lost\\)" REQUIRE ${S})
