@@ -88,4 +88,17 @@ std::string ReadTextFile(const std::string& path) {
   return ss.str();
 }
 
+void ForEachDataLine(const std::string& path,
+                     const std::function<void(int line_no, const std::string& line)>& fn) {
+  std::istringstream in(ReadTextFile(path));
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    fn(line_no, line);
+  }
+}
+
 }  // namespace ff

@@ -47,4 +47,9 @@ void EnsureDirectory(const std::string& dir);
 /// Reads a whole file. Throws ff::Error naming the file when it is missing or unreadable.
 std::string ReadTextFile(const std::string& path);
 
+/// Calls `fn(line_no, line)` (1-based) for every line of a text file that is neither blank nor
+/// a `#` comment: the line format of TUM lists and trajectories.
+void ForEachDataLine(const std::string& path,
+                     const std::function<void(int line_no, const std::string& line)>& fn);
+
 }  // namespace ff

@@ -11,15 +11,8 @@
 namespace ff {
 
 Trajectory ReadTumTrajectory(const std::string& path) {
-  const std::string text = ReadTextFile(path);
-  std::istringstream in(text);
   Trajectory out;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    const std::size_t first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
+  ForEachDataLine(path, [&](int line_no, const std::string& line) {
     std::istringstream ls(line);
     double v[8];
     for (double& x : v) {
@@ -31,7 +24,7 @@ Trajectory ReadTumTrajectory(const std::string& path) {
     const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);  // Eigen order w, x, y, z
     if (q.norm() < 1e-6) Fail(path, ":", line_no, ": zero quaternion");
     out.push_back({v[0], Rigid3d(q, Eigen::Vector3d(v[1], v[2], v[3]))});
-  }
+  });
   if (out.empty()) Fail(path, ": no poses (empty trajectory file)");
   return out;
 }

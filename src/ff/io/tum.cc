@@ -22,22 +22,15 @@ void TumSequenceOptions::Check() const {
 }
 
 std::vector<TumListEntry> ReadTumList(const std::string& path) {
-  const std::string text = ReadTextFile(path);
-  std::istringstream in(text);
   std::vector<TumListEntry> out;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    const std::size_t first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
+  ForEachDataLine(path, [&](int line_no, const std::string& line) {
     std::istringstream ls(line);
     TumListEntry e;
     if (!(ls >> e.timestamp >> e.path) || !std::isfinite(e.timestamp))
       Fail(path, ":", line_no, ": expected 'timestamp path', got '", line, "'");
     if (!e.path.empty() && e.path.back() == '\r') e.path.pop_back();
     out.push_back(std::move(e));
-  }
+  });
   if (out.empty()) Fail(path, ": empty list file (no 'timestamp path' lines)");
   std::stable_sort(out.begin(), out.end(),
                    [](const TumListEntry& a, const TumListEntry& b) { return a.timestamp < b.timestamp; });
