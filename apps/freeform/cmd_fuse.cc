@@ -26,8 +26,10 @@ void AddFuseCommand(CLI::App& app) {
   cmd->add_option("--volume-size", opt->fusion.volume.size_m, "volume edge, metres")
       ->capture_default_str();
   cmd->add_flag("--no-mesh", *no_mesh, "skip marching cubes and mesh.ply");
+  auto color = std::make_shared<bool>(false);
+  cmd->add_flag("--color", *color, "fuse registered colour too (vertex colours in mesh.ply)");
   cmd->add_flag("--quiet,-q", *quiet, "no progress bar");
-  cmd->callback([opt, options_file, no_mesh, quiet] {
+  cmd->callback([opt, options_file, no_mesh, quiet, color] {
     if (!options_file->empty()) {
       const int res = opt->fusion.volume.resolution;
       const float size = opt->fusion.volume.size_m;
@@ -36,6 +38,7 @@ void AddFuseCommand(CLI::App& app) {
       if (res != fusion::VolumeOptions{}.resolution) opt->fusion.volume.resolution = res;
       if (size != fusion::VolumeOptions{}.size_m) opt->fusion.volume.size_m = size;
     }
+    if (*color) opt->fusion.integration.integrate_color = true;
     opt->write_mesh = !*no_mesh;
     opt->progress = !*quiet;
     const fusion::FuseJobResult r = fusion::RunFuseJob(*opt);

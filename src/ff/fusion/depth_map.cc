@@ -51,7 +51,8 @@ void DepthConverter::Convert(ImageView<const float> raw_depth, const Intrinsics&
   out.raw.resize(w, h);
   Intrinsics pinhole = intrinsics;
   pinhole.distortion = Distortion{};
-  if (options.undistort && !intrinsics.distortion.is_zero()) {
+  undistorted_ = options.undistort && !intrinsics.distortion.is_zero();
+  if (undistorted_) {
     if (!have_maps_ || !SameCalibration(cached_, intrinsics)) {
       // Nearest-neighbour undistortion as a per-pixel source index, built once per calibration.
       Image<float> map_x, map_y;
@@ -117,6 +118,23 @@ void DepthConverter::Convert(ImageView<const float> raw_depth, const Intrinsics&
     ComputeVertexMap(out.depth[l], out.intrinsics[l], out.vertices[l]);
     ComputeNormalMap(out.vertices[l], out.normals[l], options.normal_max_jump_m);
   }
+}
+
+void DepthConverter::UndistortLikeDepth(ImageView<const Rgb8> color, Image<Rgb8>& out) const {
+  out.resize(color.width(), color.height());
+  if (!undistorted_) {
+    for (int y = 0; y < color.height(); ++y) std::copy_n(color.row(y), color.width(), out.row(y));
+    return;
+  }
+  FF_CHECK(color.width() == remap_index_.width() && color.height() == remap_index_.height() &&
+               color.stride() == cached_stride_,
+           "colour image ", color.width(), "x", color.height(), " does not match the depth image");
+  const Rgb8* src = color.data();
+  ParallelFor(0, color.height(), [&](int y) {
+    const int32_t* idx = remap_index_.row(y);
+    Rgb8* dst = out.row(y);
+    for (int x = 0; x < color.width(); ++x) dst[x] = idx[x] >= 0 ? src[idx[x]] : Rgb8{};
+  });
 }
 
 }  // namespace ff::fusion

@@ -39,9 +39,14 @@ class DepthConverter {
                const DepthOptions& options, int first_level, int num_icp_levels,
                DepthPyramid& out);
 
+  /// Applies the last Convert()'s undistortion to a colour image registered to that depth
+  /// image (same size), so colour and `DepthPyramid::raw` share the pinhole model.
+  void UndistortLikeDepth(ImageView<const Rgb8> color, Image<Rgb8>& out) const;
+
  private:
   Intrinsics cached_;
-  bool have_maps_ = false;
+  bool have_maps_ = false;   // remap_index_ is valid (the calibration has distortion)
+  bool undistorted_ = false; // the last Convert() used remap_index_
   Image<int32_t> remap_index_;  // undistorted pixel -> source pixel index (-1: outside)
   std::ptrdiff_t cached_stride_ = 0;
   Image<float> filtered_full_;  // bilateral output, swapped into the pyramid

@@ -303,6 +303,47 @@ TEST(Pipeline, ForeignFrameIsLostWithoutCorruptingTheModelAndTrackingRecovers) {
   }
 }
 
+TEST(Pipeline, FusedColourReachesTheMesh) {
+  // The corner room with paint: everything left of x = 0 red, right of it blue, seen from three
+  // poses; the back wall's vertex colours follow the paint.
+  const testing::AnalyticScene scene = testing::CornerRoom();
+  FusionOptions opt;
+  opt.integration.integrate_color = true;
+  opt.tracking.base_level = 0;
+  opt.depth.undistort = false;
+  Pipeline pipeline(opt);
+  for (int i = 0; i < 3; ++i) {
+    const Rigid3d pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.01 * i, 0, 0));
+    Frame f = MakeFrame(scene.RenderDepth(kK, pose), kK, i);
+    f.color.resize(kK.width, kK.height);
+    for (int y = 0; y < kK.height; ++y)
+      for (int x = 0; x < kK.width; ++x) {
+        const Eigen::Vector3f p = kK.unproject(x, y, f.depth(x, y)).cast<float>() +
+                                  pose.translation().cast<float>();
+        f.color(x, y) = p.x() < 0 ? Rgb8{200, 20, 20} : Rgb8{20, 20, 200};
+      }
+    ASSERT_EQ(pipeline.process(f).tracking.state, TrackingState::kTracked);
+  }
+  const Mesh mesh = pipeline.ExtractMesh();
+  ASSERT_EQ(mesh.colors.size(), mesh.vertices.size());
+  int checked = 0;
+  for (std::size_t v = 0; v < mesh.vertices.size(); ++v) {
+    const float x = mesh.vertices[v].x();
+    if (std::abs(mesh.vertices[v].z() - 2.2f) > 0.02f) continue;  // the back wall only
+    if (std::abs(x) < 0.03f || std::abs(mesh.vertices[v].y()) > 0.3f || std::abs(x) > 0.5f) continue;
+    const Rgb8 c = mesh.colors[v];
+    if (x < 0) {
+      EXPECT_GT(c.r, 150);
+      EXPECT_LT(c.b, 60);
+    } else {
+      EXPECT_GT(c.b, 150);
+      EXPECT_LT(c.r, 60);
+    }
+    ++checked;
+  }
+  EXPECT_GT(checked, 100);
+}
+
 TEST(Pipeline, WrongDepthSizeIsAClearError) {
   Pipeline pipeline;
   Frame f = MakeFrame(Image<float>(100, 80, 1.0f), kK, 0);

@@ -214,4 +214,47 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   return stats;
 }
 
+void IntegrateColor(ImageView<const float> depth, ImageView<const Rgb8> color,
+                    const Intrinsics& intrinsics, const Rigid3d& world_from_cam,
+                    float truncation_m, TsdfVolume& volume) {
+  FF_CHECK(color.width() == depth.width() && color.height() == depth.height(),
+           "IntegrateColor: colour is ", color.width(), "x", color.height(), ", depth is ",
+           depth.width(), "x", depth.height());
+  FF_CHECK(depth.width() == intrinsics.width && depth.height() == intrinsics.height,
+           "IntegrateColor: depth size does not match the intrinsics");
+  volume.EnableColor();
+  const Rigid3f cam_from_world = world_from_cam.inverse().cast<float>();
+  const Eigen::Vector3i bd = volume.block_dims();
+  constexpr int B = TsdfVolume::kBlockSize;
+  uint32_t* colors = volume.color_data();
+  // Occupied blocks only: colour lives on the surface. One x-row of blocks per task.
+  ParallelForDynamic(0, bd.x(), 1, [&](int bi) {
+    for (int bj = 0; bj < bd.y(); ++bj)
+      for (int bk = 0; bk < bd.z(); ++bk) {
+        if (!volume.block_occupied(bi, bj, bk)) continue;
+        for (int li = 0; li < B; ++li)
+          for (int lj = 0; lj < B; ++lj)
+            for (int lk = 0; lk < B; ++lk) {
+              const int i = bi * B + li, j = bj * B + lj, k = bk * B + lk;
+              const Eigen::Vector3f p = cam_from_world * volume.VoxelCenter(i, j, k);
+              if (p.z() <= 0) continue;
+              const Eigen::Vector2f uv = intrinsics.project(p);
+              const int u = static_cast<int>(uv.x() + 0.5f), v = static_cast<int>(uv.y() + 0.5f);
+              if (u < 0 || v < 0 || u >= depth.width() || v >= depth.height()) continue;
+              const float d = depth(u, v);
+              if (!(d > 0) || std::abs(d - p.z()) > truncation_m) continue;
+              const Rgb8 c = color(u, v);
+              uint32_t& cv = colors[volume.Index(i, j, k)];
+              const uint32_t w = cv >> 24;
+              const auto avg = [w](uint32_t old, uint8_t now) {
+                return (old * w + now + w / 2) / (w + 1) & 0xffu;
+              };
+              const uint32_t r = avg(cv & 0xff, c.r), g = avg((cv >> 8) & 0xff, c.g),
+                             b = avg((cv >> 16) & 0xff, c.b);
+              cv = r | (g << 8) | (b << 16) | (std::min<uint32_t>(w + 1, 255u) << 24);
+            }
+      }
+  });
+}
+
 }  // namespace ff::fusion

@@ -25,6 +25,13 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
                                 const Rigid3d& world_from_cam, float max_depth_m,
                                 const IntegrationOptions& options, TsdfVolume& volume);
 
+/// Fuses a colour image registered to `depth` (same size, same camera) into the volume's colour
+/// channel: a running average (weight capped at 255) over voxels within the truncation band of
+/// the measured surface. Only occupied blocks are visited. Enables colour on first use.
+void IntegrateColor(ImageView<const float> depth, ImageView<const Rgb8> color,
+                    const Intrinsics& intrinsics, const Rigid3d& world_from_cam,
+                    float truncation_m, TsdfVolume& volume);
+
 /// The range [k0, k1] of column (i, j) whose voxels may be updated, or k0 > k1 when none.
 /// Exposed for tests.
 void FrustumColumnRange(const Eigen::Vector3f& a, const Eigen::Vector3f& b,

@@ -152,6 +152,12 @@ Mesh ExtractMesh(const TsdfVolume& volume, int min_weight) {
   }
   for (std::size_t v = 0; v < mesh.vertices.size(); ++v)
     if (!has_gradient[v] && mesh.normals[v].norm() > 0) mesh.normals[v].normalize();
+  if (volume.has_color()) {
+    // Vertex colours from the nearest voxel; grey where no colour was fused.
+    mesh.colors.assign(mesh.vertices.size(), Rgb8{128, 128, 128});
+    for (std::size_t v = 0; v < mesh.vertices.size(); ++v)
+      volume.NearestColor(mesh.vertices[v], mesh.colors[v]);
+  }
   return mesh;
 }
 

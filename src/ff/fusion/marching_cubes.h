@@ -24,7 +24,8 @@ struct MarchingCubesTables {
 };
 const MarchingCubesTables& GetMarchingCubesTables();
 
-/// Extracts the zero crossing of every observed cube (all 8 voxels with weight >= min_weight).
+/// Extracts the zero crossing of every observed cube (all 8 voxels with weight >= min_weight);
+/// vertex colours too when the volume fused colour.
 Mesh ExtractMesh(const TsdfVolume& volume, int min_weight = 1);
 
 }  // namespace ff::fusion

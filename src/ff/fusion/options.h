@@ -53,6 +53,7 @@ struct VolumeOptions {
 struct IntegrationOptions {
   float truncation_m = 0.025f;     // mu: the TSDF band half-width (about 3 voxels)
   int max_weight = 64;             // running-average weight cap (adapts to slow change)
+  bool integrate_color = false;    // also fuse registered colour (mesh.ply gets vertex colours)
   void Check() const;
 };
 

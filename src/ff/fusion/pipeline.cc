@@ -78,6 +78,14 @@ FrameResult Pipeline::process(const Frame& frame) {
                                         pyramid_.max_depth_m, options_.integration, volume_);
     result.integrated = true;
     initialized_ = true;
+    // Colour, when asked for and the frame has colour registered to its depth.
+    if (options_.integration.integrate_color && frame.has_color() &&
+        frame.calibration.color_registered_to_depth &&
+        frame.color.width() == frame.depth.width() && frame.color.height() == frame.depth.height()) {
+      converter_.UndistortLikeDepth(frame.color, color_);
+      IntegrateColor(pyramid_.raw, color_, pyramid_.intrinsics[0], world_from_cam_,
+                     options_.integration.truncation_m, volume_);
+    }
   }
   const auto t3 = Clock::now();
   result.times.integrate_ms = Ms(t2, t3);

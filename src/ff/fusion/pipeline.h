@@ -77,6 +77,7 @@ class Pipeline {
   DepthPyramid pyramid_;
   ModelMaps model_;
   Image<float> start_hint_;  // where each tracking ray should start (see Raycast)
+  Image<Rgb8> color_;        // the frame's colour, undistorted like its depth
   Rigid3d world_from_cam_;
   bool initialized_ = false;
   int64_t frames_ = 0;

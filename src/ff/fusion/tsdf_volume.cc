@@ -29,6 +29,7 @@ void TsdfVolume::Reset() {
   const int rows = block_dims_.x();
   const std::size_t per_row = data_.size() / rows;
   ParallelFor(0, rows, [&](int bi) { std::fill_n(data_.data() + bi * per_row, per_row, empty); });
+  std::fill(color_.begin(), color_.end(), 0u);
   std::fill(blocks_.begin(), blocks_.end(), uint8_t{0});
 }
 

@@ -49,7 +49,30 @@ class TsdfVolume {
   const Eigen::Vector3f& origin() const { return origin_; }
   Eigen::Vector3f extent() const { return dims_.cast<float>() * voxel_size_; }
   std::size_t num_voxels() const { return data_.size(); }
-  std::size_t bytes() const { return data_.size() * sizeof(uint32_t) + blocks_.size(); }
+  std::size_t bytes() const {
+    return (data_.size() + color_.size()) * sizeof(uint32_t) + blocks_.size();
+  }
+
+  /// Optional per-voxel colour (r, g, b, weight as 8 bits each, same indexing as the TSDF),
+  /// allocated on first use; empty until EnableColor().
+  void EnableColor() {
+    if (color_.empty()) color_.assign(data_.size(), 0u);
+  }
+  bool has_color() const { return !color_.empty(); }
+  uint32_t* color_data() { return color_.data(); }
+  const uint32_t* color_data() const { return color_.data(); }
+  /// Colour of the voxel nearest to a world point; false when none was fused there.
+  bool NearestColor(const Eigen::Vector3f& p_world, Rgb8& rgb) const {
+    if (color_.empty()) return false;
+    const Eigen::Vector3f g = (p_world - origin_) / voxel_size_;
+    const int i = static_cast<int>(g.x()), j = static_cast<int>(g.y()), k = static_cast<int>(g.z());
+    if (g.minCoeff() < 0 || i >= dims_.x() || j >= dims_.y() || k >= dims_.z()) return false;
+    const uint32_t c = color_[Index(i, j, k)];
+    if ((c >> 24) == 0) return false;
+    rgb = Rgb8{static_cast<uint8_t>(c & 0xff), static_cast<uint8_t>((c >> 8) & 0xff),
+               static_cast<uint8_t>((c >> 16) & 0xff)};
+    return true;
+  }
 
   std::size_t Index(int i, int j, int k) const {
     const std::size_t brick = BlockIndex(i >> kBlockShift, j >> kBlockShift, k >> kBlockShift);
@@ -129,6 +152,7 @@ class TsdfVolume {
   float voxel_size_ = 0;
   Eigen::Vector3f origin_ = Eigen::Vector3f::Zero();
   std::vector<uint32_t> data_;
+  std::vector<uint32_t> color_;  // empty unless colour is fused
   std::vector<uint8_t> blocks_;
 };
 
