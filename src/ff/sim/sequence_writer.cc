@@ -1,5 +1,7 @@
 #include "ff/sim/sequence_writer.h"
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
@@ -47,6 +49,7 @@ int WriteSimSequence(SimSource& source, const std::string& dir, const SequenceWr
   HandSequence hands;
   Frame frame;
   int n = 0;
+  const bool tty = isatty(fileno(stderr)) != 0;
   const int64_t total = options.max_frames >= 0 ? std::min<int64_t>(options.max_frames, source.size())
                                                 : source.size();
   while (n < total && source.Next(frame)) {
@@ -89,12 +92,14 @@ int WriteSimSequence(SimSource& source, const std::string& dir, const SequenceWr
       hand_frames.push_back(jf);
     }
     ++n;
-    if (options.progress) {
-      std::fprintf(stderr, "\rsim render: frame %d/%lld", n, static_cast<long long>(total));
+    // A live counter on a terminal; in logs a line every 50 frames and at the end.
+    if (options.progress && (tty || n % 50 == 0 || n == total)) {
+      std::fprintf(stderr, tty ? "\rsim render: frame %d/%lld" : "sim render: frame %d/%lld\n", n,
+                   static_cast<long long>(total));
       std::fflush(stderr);
     }
   }
-  if (options.progress) std::fprintf(stderr, "\n");
+  if (options.progress && tty) std::fprintf(stderr, "\n");
   WriteTextFileAtomic((root / "depth.txt").string(), depth_txt.str());
   if (source.options().color) WriteTextFileAtomic((root / "rgb.txt").string(), rgb_txt.str());
   WriteTumTrajectory((root / "groundtruth.txt").string(), gt);
