@@ -1,7 +1,7 @@
 #include "ff/fusion/icp.h"
 
 #include <cmath>
-#include <vector>
+#include <algorithm>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -38,11 +38,14 @@ IcpSystem BuildIcpSystem(ImageView<const Eigen::Vector3f> vertices,
   const float max_d2 = max_distance_m * max_distance_m;
   const int h = vertices.height(), w = vertices.width();
 
-  const int threads = NumThreads();
-  std::vector<double> partial(static_cast<std::size_t>(threads) * kAccSize, 0.0);
-#pragma omp parallel
+  // Per-thread partial sums on the stack (this runs every ICP iteration: no allocation).
+  constexpr int kMaxThreads = 64;
+  const int threads = std::min(NumThreads(), kMaxThreads);
+  double partial[kMaxThreads * kAccSize];
+  std::fill_n(partial, threads * kAccSize, 0.0);
+#pragma omp parallel num_threads(threads)
   {
-    double* acc = partial.data() + static_cast<std::size_t>(ThreadIndex()) * kAccSize;
+    double* acc = partial + static_cast<std::size_t>(ThreadIndex()) * kAccSize;
 #pragma omp for schedule(static)
     for (int y = 0; y < h; ++y) {
       // Row sums in float (at most a few hundred terms), folded into double per row.
