@@ -57,6 +57,16 @@ Fixture& Get() {
     return;                                          \
   }
 
+// The probe frame's measurement pyramid, as the pipeline's step 1 makes it.
+DepthPyramid ConvertProbe(const Fixture& fx) {
+  const FusionOptions& o = fx.pipeline->options();
+  DepthConverter converter;
+  DepthPyramid pyramid;
+  converter.Convert(fx.probe.depth, fx.probe.calibration.depth, o.depth, o.tracking.base_level,
+                    static_cast<int>(o.tracking.iterations.size()), pyramid);
+  return pyramid;
+}
+
 void BM_MemoryBandwidthCopy(benchmark::State& state) {
   // Reference: a 256 MiB memcpy, counted as read + write bytes.
   const std::size_t n = 256u << 20;
@@ -86,10 +96,7 @@ BENCHMARK(BM_DepthConversion)->Unit(benchmark::kMillisecond)->UseRealTime();
 void BM_IcpIteration(benchmark::State& state) {
   FF_NEED_DATA(state);
   const FusionOptions& o = fx.pipeline->options();
-  DepthConverter converter;
-  DepthPyramid pyramid;
-  converter.Convert(fx.probe.depth, fx.probe.calibration.depth, o.depth, o.tracking.base_level, 3,
-                    pyramid);
+  const DepthPyramid pyramid = ConvertProbe(fx);
   const int l = o.tracking.base_level;
   for (auto _ : state) {
     IcpSystem sys = BuildIcpSystem(pyramid.vertices[l], pyramid.normals[l],
@@ -105,10 +112,7 @@ BENCHMARK(BM_IcpIteration)->Unit(benchmark::kMillisecond)->UseRealTime();
 void BM_TrackCamera(benchmark::State& state) {
   FF_NEED_DATA(state);
   const FusionOptions& o = fx.pipeline->options();
-  DepthConverter converter;
-  DepthPyramid pyramid;
-  converter.Convert(fx.probe.depth, fx.probe.calibration.depth, o.depth, o.tracking.base_level, 3,
-                    pyramid);
+  const DepthPyramid pyramid = ConvertProbe(fx);
   for (auto _ : state) {
     TrackingResult r = TrackCamera(pyramid, fx.pipeline->model(), fx.pipeline->world_from_cam(),
                                    fx.pipeline->world_from_cam(), o.tracking);
