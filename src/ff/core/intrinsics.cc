@@ -66,23 +66,6 @@ void Intrinsics::UndistortMaps(Image<float>& map_x, Image<float>& map_y) const {
   });
 }
 
-void RemapNearest(ImageView<const float> src, ImageView<const float> map_x,
-                  ImageView<const float> map_y, ImageView<float> dst) {
-  FF_CHECK(map_x.width() == dst.width() && map_x.height() == dst.height() &&
-               map_y.width() == dst.width() && map_y.height() == dst.height(),
-           "RemapNearest: map size does not match the output");
-  ParallelFor(0, dst.height(), [&](int v) {
-    const float* mx = map_x.row(v);
-    const float* my = map_y.row(v);
-    float* out = dst.row(v);
-    for (int u = 0; u < dst.width(); ++u) {
-      const int x = static_cast<int>(std::lround(mx[u]));
-      const int y = static_cast<int>(std::lround(my[u]));
-      out[u] = src.contains(x, y) ? src(x, y) : 0.0f;
-    }
-  });
-}
-
 std::string Intrinsics::ToString() const {
   std::ostringstream s;
   s << "fx=" << fx << " fy=" << fy << " cx=" << cx << " cy=" << cy << " size=" << width << "x"

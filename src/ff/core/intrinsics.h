@@ -51,16 +51,11 @@ struct Intrinsics {
   /// Inverts `Distort` by fixed-point iteration (OpenCV's method), normalised coordinates.
   Eigen::Vector2d Undistort(const Eigen::Vector2d& xy_distorted) const;
 
-  /// Maps for cv::remap / ff::Remap: map_x(u, v), map_y(u, v) give the distorted source pixel
-  /// of undistorted pixel (u, v) in an image with the same pinhole parameters.
+  /// Maps for cv::remap: map_x(u, v), map_y(u, v) give the distorted source pixel of
+  /// undistorted pixel (u, v) in an image with the same pinhole parameters.
   void UndistortMaps(Image<float>& map_x, Image<float>& map_y) const;
 
   std::string ToString() const;
 };
-
-/// Nearest-neighbour remap of a depth image through undistortion maps (bilinear would blend
-/// across depth edges). Pixels mapping outside the source become 0.
-void RemapNearest(ImageView<const float> src, ImageView<const float> map_x,
-                  ImageView<const float> map_y, ImageView<float> dst);
 
 }  // namespace ff

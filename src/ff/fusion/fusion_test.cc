@@ -107,7 +107,7 @@ TsdfVolume SphereVolume(const Eigen::Vector3f& c, float r, float mu) {
         const float sdf = (vol.VoxelCenter(i, j, k) - c).norm() - r;
         vol.at(i, j, k) = PackVoxel(std::max(-1.0f, std::min(1.0f, sdf / mu)), 10);
       }
-      vol.MarkColumn(i, j, 0, 63);
+      std::fill_n(vol.block_column(i, j), vol.block_dims().z(), uint8_t{1});
     }
   return vol;
 }

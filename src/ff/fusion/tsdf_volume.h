@@ -100,11 +100,6 @@ class TsdfVolume {
   uint8_t* block_column(int i, int j) {
     return blocks_.data() + BlockIndex(i >> kBlockShift, j >> kBlockShift, 0);
   }
-  /// Marks the blocks of column (i, j) between voxel k0 and k1 (inclusive) as occupied.
-  void MarkColumn(int i, int j, int k0, int k1) {
-    uint8_t* b = blocks_.data() + BlockIndex(i >> kBlockShift, j >> kBlockShift, 0);
-    for (int bk = k0 >> kBlockShift; bk <= (k1 >> kBlockShift); ++bk) b[bk] = 1;
-  }
   std::size_t NumOccupiedBlocks() const;
 
   /// Trilinear TSDF at a world point. Returns false when any of the 8 voxels around it is
