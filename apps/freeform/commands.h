@@ -10,6 +10,7 @@ void AddInfoCommand(CLI::App& app);      // freeform info SOURCE            (cmd
 void AddEvalCommand(CLI::App& app);      // freeform eval trajectory|...    (cmd_eval.cc)
 void AddFuseCommand(CLI::App& app);      // freeform fuse                   (cmd_fuse.cc)
 void AddSimCommand(CLI::App& app);       // freeform sim render             (cmd_sim.cc)
+void AddTouchEvalCommand(CLI::App& app); // freeform eval touch             (cmd_interact.cc)
 
 /// The `eval` subcommand group (created on first call, requires one subcommand); later work
 /// adds `eval touch` etc. to it. AddEvalCommand adds `eval trajectory`.   (cmd_eval.cc)

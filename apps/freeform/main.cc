@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   ff::cli::AddEvalCommand(app);
   ff::cli::AddFuseCommand(app);
   ff::cli::AddSimCommand(app);
+  ff::cli::AddTouchEvalCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -53,6 +53,7 @@ Vector3f ClosestOnTriangle(const Vector3f& p, const Vector3f& a, const Vector3f&
 struct PointQueryUser {
   const std::vector<GeomData>* geoms;
   float best;
+  Vector3f closest = Vector3f::Zero();  // nearest surface point found so far (instance frame)
 };
 
 bool PointQueryCallback(RTCPointQueryFunctionArguments* args) {
@@ -60,20 +61,26 @@ bool PointQueryCallback(RTCPointQueryFunctionArguments* args) {
   const GeomData& g = (*user->geoms)[args->geomID];
   const Vector3f p(args->query->x, args->query->y, args->query->z);
   float d = std::numeric_limits<float>::infinity();
+  Vector3f q = p;
   if (g.kind == GeomData::kTriangles) {
     const unsigned* f = g.indices + 3 * args->primID;
     const Vector3f a = Eigen::Map<const Vector3f>(g.vertices + 3 * f[0]);
     const Vector3f b = Eigen::Map<const Vector3f>(g.vertices + 3 * f[1]);
     const Vector3f c = Eigen::Map<const Vector3f>(g.vertices + 3 * f[2]);
-    d = (ClosestOnTriangle(p, a, b, c) - p).norm();
+    q = ClosestOnTriangle(p, a, b, c);
+    d = (q - p).norm();
   } else if (g.kind == GeomData::kSpheres) {
     const float* s = g.vertices + 4 * args->primID;
-    d = std::abs((p - Eigen::Map<const Vector3f>(s)).norm() - s[3]);
+    const Vector3f centre = Eigen::Map<const Vector3f>(s);
+    const float r = (p - centre).norm();
+    d = std::abs(r - s[3]);
+    q = r > 0 ? (centre + (p - centre) * (s[3] / r)).eval() : (centre + Vector3f(0, 0, s[3])).eval();
   } else {
     return false;
   }
   if (d < user->best) {
     user->best = d;
+    user->closest = q;
     args->query->radius = d;
     return true;
   }
@@ -428,8 +435,15 @@ bool SceneTracer::Decode(const HitPacket16& hits, int lane, HitInfo& info,
 
 double SceneTracer::DistanceToSceneSurface(const Eigen::Vector3d& p_in_world,
                                            double max_distance) const {
+  return ClosestSceneSurfacePoint(p_in_world, nullptr, max_distance);
+}
+
+double SceneTracer::ClosestSceneSurfacePoint(const Eigen::Vector3d& p_in_world,
+                                             Eigen::Vector3d* closest_in_world,
+                                             double max_distance) const {
   const Impl& im = *impl_;
   float best = static_cast<float>(max_distance);
+  if (closest_in_world) *closest_in_world = p_in_world;
   for (const Instance& inst : im.instances) {
     if (inst.kind == InstanceKind::kHand) continue;
     const Vector3f p = inst.instance_from_world * p_in_world.cast<float>();
@@ -443,7 +457,11 @@ double SceneTracer::DistanceToSceneSurface(const Eigen::Vector3d& p_in_world,
     rtcInitPointQueryContext(&ctx);
     PointQueryUser user{&inst.geoms, best};
     rtcPointQuery(inst.child, &q, &ctx, PointQueryCallback, &user);
-    best = std::min(best, user.best);
+    if (user.best < best) {
+      best = user.best;
+      if (closest_in_world)
+        *closest_in_world = (inst.instance_from_world.inverse() * user.closest).cast<double>();
+    }
   }
   return best;
 }

@@ -69,6 +69,10 @@ class SceneTracer {
 
   /// Distance from p (world) to the nearest non-hand surface, metres (capped at max_distance).
   double DistanceToSceneSurface(const Eigen::Vector3d& p_in_world, double max_distance = 10.0) const;
+  /// The same, also returning the nearest non-hand surface point (world) when `closest` is set
+  /// (left at p when nothing lies within max_distance).
+  double ClosestSceneSurfacePoint(const Eigen::Vector3d& p_in_world, Eigen::Vector3d* closest,
+                                  double max_distance = 10.0) const;
 
   const Scene& scene() const { return scene_; }
   double time() const { return time_; }

@@ -169,7 +169,9 @@ SimSource::SimSource(const SimOptions& options) : options_(options) {
   }
   options_.Check();
   // Hand: a pose file, or generated.
-  if (!options_.poses.empty()) {
+  if (options_.hand_sequence) {
+    hand_ = options_.hand_sequence;
+  } else if (!options_.poses.empty()) {
     hand_ = ReadHandSequenceJson(options_.poses);
   } else if (options_.hand != "none") {
     HandGeneratorOptions g = options_.hand_generator;
@@ -225,7 +227,8 @@ bool SimSource::Next(Frame& frame) {
       const int tip = FingerChain(f).back();
       const Eigen::Vector3d centre =
           tips[f] + r * (gt_.hand_joints.world_from_joint[tip].rotation() * Eigen::Vector3d::UnitZ());
-      gt_.fingertip_distance_m[f] = std::max(0.0, tracer_->DistanceToSceneSurface(centre) - r);
+      gt_.fingertip_distance_m[f] = std::max(
+          0.0, tracer_->ClosestSceneSurfacePoint(centre, &gt_.fingertip_surface_point[f]) - r);
     }
   } else {
     tracer_->SetHand(nullptr);

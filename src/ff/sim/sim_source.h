@@ -48,6 +48,7 @@ struct SimOptions {
   uint64_t seed = 1;                 // noise / path / generator seed
   bool color = true;                 // render the colour image
   std::string poses;                 // hand pose JSON file ("" = none)
+  std::optional<HandSequence> hand_sequence;  // an in-memory sequence (wins over `poses`)
   std::string hand = "none";         // none | generate | left | right
   HandGeneratorOptions hand_generator;  // used when hand != none and poses is empty
   uint16_t hand_object_id = 1000;    // gt_object_id of the hand
@@ -67,6 +68,9 @@ struct SimGroundTruth {
   // Per finger: distance from the fingertip sphere to the nearest non-hand surface, metres
   // (0 = touching; the sphere's centre-to-surface distance minus its radius, clamped at 0).
   std::array<double, kNumFingers> fingertip_distance_m{};
+  // Per finger: the nearest non-hand surface point to the fingertip sphere (world frame): where
+  // a touch lands.
+  std::array<Eigen::Vector3d, kNumFingers> fingertip_surface_point{};
 };
 
 class SimSource : public FrameSource {

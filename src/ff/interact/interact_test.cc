@@ -1,0 +1,333 @@
+// Tests of the interaction layer: each step on small synthetic inputs, then end to end on a
+// short simulated sequence with exact ground truth (a hand that reaches into a scanned desk and
+// touches it).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "ff/core/error.h"
+#include "ff/fusion/integrate.h"
+#include "ff/fusion/marching_cubes.h"
+#include "ff/fusion/pipeline.h"
+#include "ff/fusion/raycast.h"
+#include "ff/fusion/test_scene.h"
+#include "ff/interact/foreground_volume.h"
+#include "ff/interact/interaction_pipeline.h"
+#include "ff/interact/objects.h"
+#include "ff/interact/segmentation.h"
+#include "ff/interact/touch.h"
+#include "ff/interact/touch_eval.h"
+#include "ff/sim/sim_source.h"
+
+namespace ff::interact {
+namespace {
+
+const Intrinsics kSmall(100, 100, 39.5, 29.5, 80, 60);
+
+// Model maps of the plane z = depth seen by an identity camera (world = camera).
+fusion::ModelMaps PlaneModel(const Intrinsics& k, float depth) {
+  fusion::ModelMaps m;
+  m.intrinsics = k;
+  m.depth = Image<float>(k.width, k.height, depth);
+  m.vertices.resize(k.width, k.height);
+  m.normals.resize(k.width, k.height);
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) {
+      m.vertices(x, y) = Eigen::Vector3f((x - k.cx) / k.fx * depth, (y - k.cy) / k.fy * depth, depth);
+      m.normals(x, y) = Eigen::Vector3f(0, 0, -1);
+    }
+  return m;
+}
+
+VertexMap Vertices(const Image<float>& depth, const Intrinsics& k) {
+  VertexMap v(k.width, k.height);
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) {
+      const float z = depth(x, y);
+      v(x, y) = z > 0 ? Eigen::Vector3f((x - k.cx) / k.fx * z, (y - k.cy) / k.fy * z, z)
+                      : Eigen::Vector3f::Zero();
+    }
+  return v;
+}
+
+TEST(Segmentation, GapMarksWhatLiesInFrontOfTheModel) {
+  const fusion::ModelMaps model = PlaneModel(kSmall, 1.0f);
+  Image<float> depth(kSmall.width, kSmall.height, 1.0f);
+  for (int y = 20; y < 40; ++y)
+    for (int x = 30; x < 50; ++x) depth(x, y) = 0.9f;
+  depth(5, 5) = 0;
+  Image<float> gap;
+  ComputeModelGap(Vertices(depth, kSmall), Rigid3d(), model, gap);
+  EXPECT_NEAR(gap(40, 30), 0.1f, 1e-5f);
+  EXPECT_NEAR(gap(10, 50), 0.0f, 1e-5f);
+  EXPECT_EQ(gap(5, 5), kGapNoMeasurement);
+  // A camera moved 5 cm forward sees the same gaps (the model is projected, not indexed).
+  const Rigid3d moved(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 0.05));
+  Image<float> closer(kSmall.width, kSmall.height, 0.95f);
+  for (int y = 0; y < kSmall.height; ++y)
+    for (int x = 0; x < kSmall.width; ++x)
+      if (x >= 30 && x < 50 && y >= 20 && y < 40) closer(x, y) = 0.85f;
+  ComputeModelGap(Vertices(closer, kSmall), moved, model, gap);
+  EXPECT_NEAR(gap(40, 30), 0.1f, 1e-4f);
+  EXPECT_NEAR(gap(5, 50), 0.0f, 1e-4f);
+}
+
+TEST(Segmentation, ComponentsAreDepthAware) {
+  Image<uint8_t> set(10, 4, 1);
+  Image<float> depth(10, 4, 1.0f);
+  for (int y = 0; y < 4; ++y)
+    for (int x = 5; x < 10; ++x) depth(x, y) = 1.2f;  // a 20 cm step between columns 4 and 5
+  Image<int32_t> labels;
+  std::vector<int> sizes;
+  ComponentScratch scratch;
+  LabelComponents(set, depth, 0.05f, labels, sizes, scratch);
+  ASSERT_EQ(sizes.size(), 2u);
+  EXPECT_EQ(sizes[0], 20);
+  EXPECT_EQ(sizes[1], 20);
+  EXPECT_NE(labels(4, 0), labels(5, 0));
+  LabelComponents(set, depth, 0.5f, labels, sizes, scratch);
+  EXPECT_EQ(sizes.size(), 1u);
+}
+
+TEST(Segmentation, SeedsGrowByHysteresisAndNoiseIsDropped) {
+  SegmentationOptions o;
+  o.min_component_px = 20;
+  const int w = 60, h = 40;
+  Image<float> gap(w, h, 0.0f), depth(w, h, 1.0f);
+  // A "hand": 10x10 strongly in front, with a 10x3 "fingertip" only weakly in front below it.
+  for (int y = 10; y < 20; ++y)
+    for (int x = 10; x < 20; ++x) {
+      gap(x, y) = 0.05f;
+      depth(x, y) = 0.95f;
+    }
+  for (int y = 20; y < 23; ++y)
+    for (int x = 10; x < 20; ++x) {
+      gap(x, y) = 0.5f * (o.grow_gap_m + o.seed_gap_m);
+      depth(x, y) = 0.97f;
+    }
+  // Sensor noise: a 2x2 blob strongly in front, far from the hand.
+  for (int y = 30; y < 32; ++y)
+    for (int x = 50; x < 52; ++x) gap(x, y) = 0.05f;
+  // A weak-only region (a surface slightly off the model) must not become foreground.
+  for (int y = 30; y < 38; ++y)
+    for (int x = 20; x < 40; ++x) gap(x, y) = o.grow_gap_m * 1.1f;
+  ForegroundMask mask;
+  ComponentScratch scratch;
+  SegmentForeground(gap, depth, o, mask, scratch);
+  EXPECT_EQ(mask.pixels, 130);
+  EXPECT_EQ(mask.mask(15, 21), 1);  // grown into the fingertip
+  EXPECT_EQ(mask.mask(50, 30), 0);  // noise dropped
+  EXPECT_EQ(mask.mask(25, 33), 0);  // weak without seeds dropped
+  ASSERT_EQ(mask.sizes.size(), 1u);
+}
+
+TEST(Segmentation, MaskHelpers) {
+  Image<uint8_t> m(8, 8, 0), d, scratch;
+  m(4, 4) = 1;
+  DilateMask(m, 1, d, scratch);
+  int n = 0;
+  for (int y = 0; y < 8; ++y)
+    for (int x = 0; x < 8; ++x) n += d(x, y);
+  EXPECT_EQ(n, 9);
+  EXPECT_DOUBLE_EQ(MaskIou(m, d), 1.0 / 9.0);
+  EXPECT_DOUBLE_EQ(MaskIou(m, m), 1.0);
+  Image<float> depth(16, 16, 1.0f);
+  ApplyMask(m, 1, /*keep_masked=*/false, depth);
+  EXPECT_EQ(depth(8, 9), 0.0f);
+  EXPECT_EQ(depth(7, 9), 1.0f);
+  Image<float> keep(16, 16, 1.0f);
+  ApplyMask(m, 1, /*keep_masked=*/true, keep);
+  EXPECT_EQ(keep(9, 8), 1.0f);
+  EXPECT_EQ(keep(0, 0), 0.0f);
+  EXPECT_THROW(ApplyMask(m, 0, false, depth), Error);
+}
+
+// A synthetic fingertip patch over the plane z = 1 (camera looking along +z at it): heights
+// below the touch distance make a candidate, 2 cm above makes none.
+TEST(Touch, ContactPatchesBecomeCandidates) {
+  const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
+  TouchOptions o;
+  o.min_contact_px = 4;
+  o.extremity_ratio = 0;
+  for (float height : {0.003f, 0.02f}) {
+    VertexMap fg(kSmall.width, kSmall.height);
+    fg.fill(Eigen::Vector3f::Zero());
+    Image<float> z(kSmall.width, kSmall.height, 0.0f);
+    ForegroundMask mask;
+    mask.labels = Image<int32_t>(kSmall.width, kSmall.height, -1);
+    for (int y = 20; y < 26; ++y)
+      for (int x = 30; x < 36; ++x) {
+        z(x, y) = 1.0f - height;
+        fg(x, y) = bg.vertices(x, y) * (z(x, y) / 1.0f);
+        mask.labels(x, y) = 0;
+      }
+    mask.sizes = {36};
+    Image<uint8_t> touch;
+    Image<float> dist;
+    ComputeTouchMap(fg, z, bg, o, touch, dist);
+    std::vector<input::TouchCandidate> c;
+    Image<int32_t> labels;
+    ComponentScratch scratch;
+    ExtractTouchCandidates(touch, dist, z, bg, mask, fg, o, 2.0f, c, labels, scratch);
+    if (height < o.touch_distance_m) {
+      ASSERT_EQ(c.size(), 1u) << "height " << height;
+      EXPECT_NEAR(c[0].position.z(), 1.0f, 1e-4f);
+      EXPECT_NEAR(c[0].height_m, height, 1e-4f);
+      EXPECT_NEAR(c[0].pixel.x(), (32.5f + 0.5f) * 2 - 0.5f, 1e-3f);
+      EXPECT_EQ(c[0].area_px, 36);
+    } else {
+      EXPECT_TRUE(c.empty()) << "height " << height;
+    }
+  }
+}
+
+TEST(ForegroundVolume, AdaptiveWeightsFollowMotionAndAverageStillness) {
+  ForegroundOptions o;
+  o.resolution = 32;
+  o.size_m = 0.32f;
+  fusion::TsdfVolume vol(Eigen::Vector3i::Constant(32), 0.01f, Eigen::Vector3f(-0.16f, -0.16f, 0.84f));
+  std::vector<float> change;
+  const Intrinsics k = kSmall;
+  auto plane = [&](float z) { return Image<float>(k.width, k.height, z); };
+  // Still: a plane at 1 m observed 30 times -> the cap (max_weight) is reached.
+  for (int i = 0; i < 30; ++i) IntegrateAdaptive(plane(1.0f), plane(1.0f), k, Rigid3d(), o, vol, change);
+  const int i = 16, j = 16, k0 = 16;  // voxel centre z = 0.84 + 0.165 = 1.005
+  EXPECT_EQ(fusion::VoxelWeight(vol.at(i, j, k0)), static_cast<uint32_t>(o.max_weight));
+  // Moving: the plane jumps 2 cm per frame; the changing voxels keep low weights, so the zero
+  // crossing follows the newest measurement closely.
+  for (int f = 1; f <= 6; ++f) {
+    const float z = 1.0f + 0.02f * f;
+    IntegrateAdaptive(plane(z), plane(z), k, Rigid3d(), o, vol, change);
+  }
+  float tsdf;
+  ASSERT_TRUE(vol.SampleTrilinear(Eigen::Vector3f(0, 0, 1.12f), tsdf));
+  EXPECT_LT(std::abs(tsdf), 0.4f);  // near the newest surface
+  EXPECT_LT(fusion::VoxelWeight(vol.at(i, j, 27)), static_cast<uint32_t>(o.max_weight) / 2);
+  // The old surface was carved: in front of the new plane everything is free space.
+  ASSERT_TRUE(vol.SampleTrilinear(Eigen::Vector3f(0, 0, 1.0f), tsdf));
+  EXPECT_GT(tsdf, 0.2f);
+}
+
+TEST(Objects, RemovedObjectIsCutOutOfTheReference) {
+  // Reference: a floor plane plus a box on it; current: the floor only.
+  fusion::testing::AnalyticScene with, without;
+  with.planes.push_back({Eigen::Vector3d(0, 0, -1), -1.2});  // z = 1.2
+  without.planes = with.planes;
+  with.boxes.push_back({Eigen::Vector3d(-0.1, -0.1, 1.05), Eigen::Vector3d(0.1, 0.1, 1.25)});
+  const Intrinsics k(300, 300, 79.5, 59.5, 160, 120);
+  fusion::IntegrationOptions io;
+  fusion::TsdfVolume ref(Eigen::Vector3i::Constant(64), 0.01f, Eigen::Vector3f(-0.32f, -0.32f, 0.8f));
+  fusion::TsdfVolume cur = ref;
+  for (int f = 0; f < 5; ++f) {
+    const Rigid3d pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.02 * f - 0.04, 0, 0));
+    fusion::IntegrateDepth(with.RenderDepth(k, pose), k, pose, 2.0f, io, ref);
+  }
+  cur = ref;
+  for (int f = 0; f < 20; ++f) {
+    const Rigid3d pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.01 * (f % 5) - 0.02, 0, 0));
+    fusion::IntegrateDepth(without.RenderDepth(k, pose), k, pose, 2.0f, io, cur);
+  }
+  std::vector<uint8_t> changed;
+  const int n = ChangedVoxels(ref, cur, 0.15f, changed);
+  EXPECT_GT(n, 200);
+  fusion::TsdfVolume object;
+  int voxels = 0;
+  Eigen::Vector3f centroid;
+  ASSERT_TRUE(CutOutObject(ref, changed, 2, 100, object, voxels, centroid));
+  EXPECT_NEAR(centroid.x(), 0.0f, 0.02f);
+  EXPECT_NEAR(centroid.y(), 0.0f, 0.02f);
+  const Mesh mesh = fusion::ExtractMesh(object);
+  ASSERT_GT(mesh.vertices.size(), 100u);
+  // Every vertex lies on the box's front face or its sides (not on the floor far from it).
+  int on_box = 0;
+  for (const auto& v : mesh.vertices)
+    on_box += std::abs(v.x()) < 0.13f && std::abs(v.y()) < 0.13f && v.z() < 1.21f;
+  EXPECT_GT(on_box, 0.95 * mesh.vertices.size());
+  // Nothing changed: nothing to cut.
+  std::vector<uint8_t> none;
+  EXPECT_EQ(ChangedVoxels(ref, ref, 0.15f, none), 0);
+  EXPECT_FALSE(CutOutObject(ref, none, 2, 100, object, voxels, centroid));
+}
+
+TEST(InteractionOptions, RejectNonsense) {
+  InteractionOptions o;
+  o.segmentation.grow_gap_m = 0.05f;  // above the seed gap
+  EXPECT_THROW(o.Check(), Error);
+  o = InteractionOptions();
+  o.foreground.resolution = 100;
+  EXPECT_THROW(o.Check(), Error);
+  o = InteractionOptions();
+  o.touch.touch_percentile = 2;
+  EXPECT_THROW(InteractionPipeline(fusion::FusionOptions(), o), Error);
+}
+
+// End to end: a static camera scans the desk, then a pointing hand reaches in and touches the
+// desk top. Exact depth keeps the test deterministic and fast.
+TEST(InteractionPipeline, HandIsSegmentedAndItsTouchFound) {
+  sim::SimOptions so = sim::ParseSimUri("desk?path=static&noise=none&color=0");
+  const Eigen::Vector3d p(0.15, 0.02, 0.75);
+  so.path_options.target = p;
+  so.path_options.radius_m = 0.5;
+  so.path_options.height_m = 1.32;
+  sim::HandSequence hand;
+  const Eigen::Quaterniond rot =
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 4, Eigen::Vector3d::UnitY())) *
+      Eigen::Quaterniond(Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitZ())) *
+      Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()));
+  sim::HandKeyframe away{0.0, sim::NamedPosture("pointing")};
+  away.pose.world_from_hand = Rigid3d(rot, Eigen::Vector3d(-1.6, 0, 1.6));
+  hand.keyframes.push_back(away);
+  away.t = 0.7;
+  hand.keyframes.push_back(away);
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  hand.keyframes.push_back({1.3, PlaceIndexFingertip(hand.shape, rot, p, up, 0.05)});
+  hand.keyframes.push_back({1.7, PlaceIndexFingertip(hand.shape, rot, p, up, -0.001)});
+  hand.keyframes.push_back({2.3, PlaceIndexFingertip(hand.shape, rot, p, up, -0.001)});
+  so.hand_sequence = hand;
+  so.frames = 69;
+  sim::SimSource source(so);
+  InteractionOptions io;
+  io.objects.enabled = false;
+  InteractionPipeline pipeline(fusion::FusionOptions(), io);
+  Frame frame;
+  Rigid3d pipeline_from_sim;
+  int touched_frames = 0, touch_frames_gt = 0, segmented_frames = 0;
+  double iou_sum = 0;
+  while (source.Next(frame)) {
+    const InteractionResult r = pipeline.process(frame);
+    if (frame.index == 0) pipeline_from_sim = frame.gt_world_from_cam->inverse();
+    ASSERT_EQ(r.background.tracking.state, fusion::TrackingState::kTracked) << frame.index;
+    const sim::SimGroundTruth& gt = source.ground_truth();
+    // Foreground IoU against the simulator's labels while the hand is in view.
+    if (frame.index >= 45 && r.segmenting) {
+      const Image<uint8_t>& m = pipeline.foreground_mask();
+      Image<uint8_t> g(m.width(), m.height(), 0);
+      for (int y = 0; y < m.height(); ++y)
+        for (int x = 0; x < m.width(); ++x)
+          g(x, y) = frame.gt_object_id(2 * x, 2 * y) == so.hand_object_id;
+      iou_sum += MaskIou(m, g);
+      ++segmented_frames;
+    }
+    if (gt.fingertip_distance_m[sim::kIndex] < 0.001) {
+      ++touch_frames_gt;
+      const Eigen::Vector3f want =
+          (pipeline_from_sim * gt.fingertip_surface_point[sim::kIndex]).cast<float>();
+      for (const input::TouchPoint& t : r.touches)
+        if (t.state != input::TouchState::kUp && (t.position - want).norm() < 0.02f) {
+          ++touched_frames;
+          break;
+        }
+    }
+    if (gt.fingertip_distance_m[sim::kIndex] > 0.02) {
+      for (const input::TouchPoint& t : r.touches)
+        EXPECT_NE(t.state, input::TouchState::kDown) << "false touch at frame " << frame.index;
+    }
+  }
+  ASSERT_GT(segmented_frames, 10);
+  EXPECT_GT(iou_sum / segmented_frames, 0.85);
+  ASSERT_GT(touch_frames_gt, 10);
+  EXPECT_GT(touched_frames, 0.8 * touch_frames_gt);
+}
+
+}  // namespace
+}  // namespace ff::interact

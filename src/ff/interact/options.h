@@ -1,0 +1,94 @@
+// Options of the KinectFusion interaction layer (thesis 5.2.2, 5.2.4): foreground segmentation
+// from ICP outliers, the foreground volume, touch, and segmentation by moving an object.
+// Units: metres, counts, pixels of the ICP base level (320x240 for a 640x480 camera) where the
+// name says px. Defaults live only here.
+#pragma once
+
+#include "ff/fusion/options.h"
+#include "ff/input/touch_tracker.h"
+
+namespace ff::interact {
+
+/// Fig. 5.14 b-d: the outlier map and its depth-aware connected components.
+struct SegmentationOptions {
+  int warmup_frames = 15;          // background frames fused before segmentation starts (a)
+  // A measurement this far in front of the model seeds the foreground (b): well above the
+  // fused model's noise (Kinect ~3 mm at 1 m) but under a finger's thickness.
+  float seed_gap_m = 0.012f;
+  // Seeds grow into connected pixels at least this far in front of the model (hysteresis), so
+  // fingertips close to a surface stay foreground while the surface itself does not.
+  float grow_gap_m = 0.008f;
+  float max_depth_jump_m = 0.03f;  // neighbours closer in depth than this are connected (c)
+  int min_component_px = 120;      // smaller patches are sensor noise (c)
+  int dilate_px = 2;               // the mask given to the next frame's tracking grows by this (d)
+  void Check() const;
+};
+
+/// Fig. 5.14 e: the second volume that reconstructs the foreground, with its own ICP.
+struct ForegroundOptions {
+  bool enabled = true;
+  int resolution = 128;            // voxels per axis
+  float size_m = 0.64f;            // edge of the cube (5 mm voxels): a hand and forearm
+  float truncation_m = 0.015f;     // narrower band than the background: thin fingers
+  // Per-voxel adaptive weight (5.2.2 "Towards modeling of dynamic scenes"): the cap on the
+  // running average falls from max_weight to min_weight as the running mean of |dTSDF| (in
+  // units of the truncation) rises to change_for_min_weight.
+  float max_weight = 16;
+  float min_weight = 1;
+  float change_for_min_weight = 0.3f;
+  float change_smoothing = 0.5f;   // running average factor of the rate of change
+  bool track = true;               // ICP of the foreground against its own model (else: rigid
+                                   // with the camera, i.e. the volume follows the mask only)
+  int min_pixels = 200;            // fewer foreground pixels: no foreground this frame
+  void Check() const;
+};
+
+/// Listing 5: the touch map and fingertip candidates.
+struct TouchOptions {
+  // Listing 5's threshold: foreground points whose height above the background surface behind
+  // them (along its normal) is under this form the touch map's patches.
+  float contact_distance_m = 0.012f;
+  // A patch touches when its `touch_percentile` height is under `touch_distance_m`: the rim of
+  // a fingertip on a surface meets it, one hovering 1 cm above stays about 8 mm clear.
+  float touch_distance_m = 0.0095f;
+  float touch_percentile = 0.2f;
+  // Depth cameras put "flying pixels" between a silhouette and the surface behind it; a
+  // foreground pixel enters the touch map only when at least `min_consistent_neighbours` of its
+  // 4 neighbours are foreground within `neighbour_depth_m` of its depth (isolated flyers fail).
+  int min_consistent_neighbours = 2;
+  float neighbour_depth_m = 0.006f;
+  int min_contact_px = 10;         // contact patches smaller than this are noise (a fingertip
+                                   // on a surface at 0.8 m gives 10-25 px at 320x240)
+  // Fingertips are the extremities of the foreground: a patch counts only when it reaches at
+  // least this fraction of its component's largest distance from the component's centroid
+  // (rejects the rim of a palm or forearm that comes close to a surface).
+  float extremity_ratio = 0.75f;
+  float max_depth_jump_m = 0.02f;  // connectivity of the contact map's components
+  bool use_live_foreground = true; // contact test on the live foreground vertices (true) or on
+                                   // the foreground volume's raycast (Listing 5 as printed)
+  // Three frames before a touch goes down: noise rarely forms a patch three frames running.
+  input::TouchTrackerOptions tracker{0.04f, 3, 2, 0.0f};
+  void Check() const;
+};
+
+/// Fig. 5.5: monitoring the model for removed objects, extracting and re-tracking them.
+struct ObjectOptions {
+  bool enabled = true;
+  int scan_frames = 30;            // frames fused before the reference model is frozen
+  float removed_gap_m = 0.03f;     // the live surface lies this far behind the model: removed
+  int min_region_px = 300;         // a change smaller than this is not an object
+  int persist_frames = 8;          // the change must persist this long before it counts
+  int max_objects = 8;
+  float track_max_residual_m = 0.01f;  // object ICP residual above this: not tracked
+  void Check() const;
+};
+
+struct InteractionOptions {
+  SegmentationOptions segmentation;
+  ForegroundOptions foreground;
+  TouchOptions touch;
+  ObjectOptions objects;
+  void Check() const;
+};
+
+}  // namespace ff::interact
