@@ -11,6 +11,7 @@
 #include "ff/fusion/pipeline.h"
 #include "ff/fusion/raycast.h"
 #include "ff/fusion/test_scene.h"
+#include "ff/interact/ar.h"
 #include "ff/interact/foreground_volume.h"
 #include "ff/interact/interaction_pipeline.h"
 #include "ff/interact/objects.h"
@@ -327,6 +328,115 @@ TEST(InteractionPipeline, HandIsSegmentedAndItsTouchFound) {
   EXPECT_GT(iou_sum / segmented_frames, 0.85);
   ASSERT_GT(touch_frames_gt, 10);
   EXPECT_GT(touched_frames, 0.8 * touch_frames_gt);
+}
+
+}  // namespace
+}  // namespace ff::interact
+
+namespace ff::interact {
+namespace {
+
+// A real wall (plane z = 1.2 m in front of the camera) fused into a volume, and its raycast.
+struct RealWall {
+  Intrinsics k{150, 150, 79.5, 59.5, 160, 120};
+  fusion::TsdfVolume volume{Eigen::Vector3i::Constant(64), 0.02f, Eigen::Vector3f(-0.64f, -0.64f, 0.5f)};
+  fusion::ModelMaps maps;
+  float trunc = 0.05f;
+  explicit RealWall(bool with_real_box = false) {
+    fusion::testing::AnalyticScene s;
+    s.planes.push_back({Eigen::Vector3d(0, 0, -1), -1.2});
+    if (with_real_box) s.boxes.push_back({Eigen::Vector3d(0.25, -0.35, 0.75), Eigen::Vector3d(0.45, -0.15, 0.95)});
+    fusion::IntegrationOptions io;
+    io.truncation_m = trunc;
+    for (int f = 0; f < 3; ++f) {
+      const Rigid3d pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.01 * f, 0, 0));
+      fusion::IntegrateDepth(s.RenderDepth(k, pose), k, pose, 2.0f, io, volume);
+    }
+    fusion::RaycastOptions ro;
+    ro.use_start_hint = false;
+    fusion::Raycast(volume, k, Rigid3d(), trunc, ro, maps);
+  }
+};
+
+TEST(Ar, NearerWorldWinsEachPixel) {
+  RealWall wall;
+  ASSERT_GT(wall.maps.depth(80, 60), 1.15f);
+  ArOptions o;
+  o.shadows = false;
+  o.light_position = Eigen::Vector3f(0, 0, 0);
+  for (double z : {0.9, 1.5}) {
+    std::vector<VirtualObject> objects(1);
+    objects[0].mesh = SphereMesh(0.1f);
+    objects[0].world_from_object = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, z));
+    objects[0].color = Rgb8{255, 0, 0};
+    VirtualMaps virt;
+    RenderVirtual(objects, wall.k, Rigid3d(), virt);
+    if (z < 1.2) {
+      ASSERT_GT(virt.depth(80, 60), 0.f);
+      EXPECT_NEAR(virt.depth(80, 60), z - 0.1, 0.005);
+    }
+    Image<Rgb8> out;
+    Composite(wall.volume, wall.trunc, wall.maps, virt, objects, o, nullptr, out);
+    const Rgb8 c = out(80, 60);
+    if (z < 1.2) {
+      EXPECT_GT(c.r, 150);  // the red sphere in front of the wall
+      EXPECT_LT(c.g, 50);
+    } else {
+      EXPECT_EQ(c.r, c.g);  // the grey wall hides the sphere behind it
+    }
+  }
+}
+
+TEST(Ar, ShadowsFallBothWays) {
+  // Virtual onto real: a box between a light at the camera and the wall darkens the wall
+  // behind it, not beside it.
+  {
+    RealWall wall;
+    ArOptions o;
+    o.light_position = Eigen::Vector3f(0, 0, 0);
+    o.reflections = false;
+    std::vector<VirtualObject> objects(1);
+    objects[0].mesh = CuboidMesh(Eigen::Vector3f(0.1f, 0.1f, 0.1f));
+    objects[0].world_from_object = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.15, 0, 0.6));
+    VirtualMaps virt;
+    RenderVirtual(objects, wall.k, Rigid3d(), virt);
+    // Move the light off the camera so the shadow lands beside the box's image.
+    o.light_position = Eigen::Vector3f(-0.3f, 0, 0);
+    Image<Rgb8> out;
+    Composite(wall.volume, wall.trunc, wall.maps, virt, objects, o, nullptr, out);
+    // The shadow on the wall: the ray from the light (-0.3, 0, 0) through the box centre meets
+    // the wall (z = 1.2) at x = -0.3 + 2 * 0.45 = 0.6; take x = 0.58 -> u = 150 * 0.58 / 1.2 + 79.5.
+    const int u = static_cast<int>(150 * 0.58 / 1.2 + 79.5);
+    ASSERT_LT(u, 160);
+    ASSERT_EQ(virt.depth(u, 60), 0.f);  // the box itself is not drawn there
+    EXPECT_LT(out(u, 60).r, out(20, 60).r / 2 + 10) << "no shadow behind the box";
+  }
+  // Real onto virtual: a real box between the light and a virtual plate.
+  {
+    RealWall wall(/*with_real_box=*/true);
+    ArOptions o;
+    o.light_position = Eigen::Vector3f(0.35f, -0.25f, 0.0f);
+    o.reflections = false;
+    std::vector<VirtualObject> objects(1);
+    objects[0].mesh = CuboidMesh(Eigen::Vector3f(0.5f, 0.5f, 0.01f));
+    objects[0].world_from_object = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.35, -0.25, 1.1));
+    VirtualMaps virt;
+    RenderVirtual(objects, wall.k, Rigid3d(), virt);
+    Image<Rgb8> out;
+    Composite(wall.volume, wall.trunc, wall.maps, virt, objects, o, nullptr, out);
+    // Seen from the light the real box shades the plate over x 0.204..0.496, y -0.396..-0.104;
+    // the camera sees the plate past the box for x < 0.288. So the plate point (0.24, -0.25)
+    // is visible and in shadow, (0.15, -0.05) visible and lit.
+    auto pixel = [](double x, double y) {
+      return Eigen::Vector2i(static_cast<int>(150 * x / 1.095 + 79.5), static_cast<int>(150 * y / 1.095 + 59.5));
+    };
+    const Eigen::Vector2i dark = pixel(0.24, -0.25), lit = pixel(0.15, -0.05);
+    ASSERT_GT(virt.depth(dark.x(), dark.y()), 0.f);
+    ASSERT_GT(virt.depth(lit.x(), lit.y()), 0.f);
+    ASSERT_LT(virt.depth(dark.x(), dark.y()), wall.maps.depth(dark.x(), dark.y()));
+    EXPECT_GT(out(lit.x(), lit.y()).b, 150);
+    EXPECT_LT(out(dark.x(), dark.y()).b, out(lit.x(), lit.y()).b / 2) << "no shadow of the real box";
+  }
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <set>
 
 #include "ff/core/error.h"
@@ -16,6 +17,8 @@
 #include "ff/io/atomic_file.h"
 #include "ff/io/json.h"
 #include "ff/io/png.h"
+#include "ff/particles/particle_system.h"
+#include "ff/particles/static_particles.h"
 #include "ff/sensor/frame_source.h"
 #include "ff/sim/camera_path.h"
 
@@ -281,6 +284,106 @@ SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& opti
   return st;
 }
 
+// A moving camera orbits the desk while a randomly moving hand works over it: ATE of the plain
+// pipeline and of the pipeline that masks the foreground, and the foreground IoU.
+nlohmann::json TrackingStudy(const TouchEvalOptions& options, std::vector<double>& iou,
+                             std::unique_ptr<InteractionPipeline>& keep,
+                             Rigid3d& sim_from_pipeline) {
+  sim::SimOptions so = sim::ParseSimUri("desk?path=orbit&noise=kinect&hand=generate&frames=240");
+  so.color = false;
+  so.seed = 7;
+  double ate_without = 0, ate_with = 0;
+  {
+    sim::SimSource source(so);
+    const fusion::FuseJobResult r = fusion::FuseSource(
+        source, options.fusion, 0, [&](int64_t done, int64_t total, double) {
+          Progress(options.progress, "tracking study (plain)", static_cast<int>(done),
+                   static_cast<int>(total));
+        });
+    ate_without = EvaluateTrajectory(r.trajectory, r.ground_truth).ate_rmse_m;
+  }
+  sim::SimSource source(so);
+  keep = std::make_unique<InteractionPipeline>(options.fusion, options.interaction);
+  InteractionPipeline* pipeline = keep.get();
+  Trajectory est, gt;
+  Frame frame;
+  int n = 0, lost = 0;
+  std::vector<double> local_iou;
+  while (source.Next(frame)) {
+    const InteractionResult r = pipeline->process(frame);
+    lost += r.background.tracking.state != fusion::TrackingState::kTracked;
+    est.push_back({frame.timestamp, r.background.tracking.world_from_cam});
+    gt.push_back({frame.timestamp, *frame.gt_world_from_cam});
+    if (n == 0) sim_from_pipeline = *frame.gt_world_from_cam;
+    Progress(options.progress, "tracking study (segmented)", ++n, static_cast<int>(source.size()));
+    if (!r.segmenting) continue;
+    bool visible = false;
+    for (int y = 0; y < frame.gt_object_id.height() && !visible; y += 4)
+      for (int x = 0; x < frame.gt_object_id.width(); x += 4)
+        if (frame.gt_object_id(x, y) == source.options().hand_object_id) {
+          visible = true;
+          break;
+        }
+    if (visible) local_iou.push_back(ForegroundIou(*pipeline, frame, source.options().hand_object_id));
+  }
+  ate_with = EvaluateTrajectory(est, gt).ate_rmse_m;
+  iou.insert(iou.end(), local_iou.begin(), local_iou.end());
+  return {{"sequence", source.description()},
+          {"ate_without_segmentation_m", ate_without},
+          {"ate_with_segmentation_m", ate_with},
+          {"lost_with_segmentation", lost},
+          {"foreground_iou_mean", Num(Mean(local_iou))},
+          {"frames_with_hand", local_iou.size()}};
+}
+
+// Dynamic particles over the reconstructed desk, stepped on both cores.
+nlohmann::json ParticleRate(const InteractionPipeline& pipeline, const Rigid3d& sim_from_pipeline,
+                            int count) {
+  particles::StaticParticles surface;
+  particles::StaticExtractOptions so;
+  const auto t0 = std::chrono::steady_clock::now();
+  particles::ExtractStaticParticles(pipeline.volume(), pipeline.fusion_options().integration.truncation_m,
+                                    so, surface);
+  const double extract_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  particles::ParticleOptions po;
+  // Gravity is world -z in the simulator; the pipeline's world is its first camera's frame.
+  po.gravity_mps2 = (sim_from_pipeline.inverse().rotation() * Eigen::Vector3d(0, 0, -9.81)).cast<float>();
+  po.bounds_min_m = pipeline.volume().origin();
+  po.bounds_max_m = pipeline.volume().origin() + pipeline.volume().extent();
+  po.max_dynamic = count;
+  po.max_static = static_cast<int>(surface.size()) + 1;
+  particles::ParticleSystem system(po);
+  system.SetStatic(surface.positions);
+  // A block of particles 5-25 cm above the desk top (z = 0.75 in the scene), converted into the
+  // pipeline's frame as an axis-aligned box around the rotated block's corners.
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e9f), hi = -lo;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d p((c & 1) ? 0.3 : -0.3, (c & 2) ? 0.25 : -0.25, (c & 4) ? 1.2 : 0.82);
+    const Eigen::Vector3f q = (sim_from_pipeline.inverse() * p).cast<float>();
+    lo = lo.cwiseMin(q);
+    hi = hi.cwiseMax(q);
+  }
+  lo = lo.cwiseMax(po.bounds_min_m);
+  hi = hi.cwiseMin(po.bounds_max_m);
+  nlohmann::json j = {{"static_particles", surface.size()}, {"static_extract_ms", extract_ms}};
+  try {
+    system.Spawn(lo, hi, count);
+  } catch (const Error& e) {
+    j["error"] = e.what();
+    return j;
+  }
+  for (int i = 0; i < 5; ++i) system.Step();  // warm the caches and the grid
+  const int steps = 60;
+  const auto t1 = std::chrono::steady_clock::now();
+  for (int i = 0; i < steps; ++i) system.Step();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  j["dynamic_particles"] = system.num_dynamic();
+  j["steps_per_s"] = steps / s;
+  j["substeps"] = po.substeps;
+  return j;
+}
+
 }  // namespace
 
 sim::HandPose PlaceIndexFingertip(const sim::HandShape& shape, const Quaterniond& rotation,
@@ -420,6 +523,22 @@ nlohmann::json RunTouchEval(const TouchEvalOptions& options) {
   summary["touch_latency_frames_mean"] = Num(Mean(all.latencies_frames));
   summary["foreground_iou"] = Num(Mean(all.iou));
   summary["interaction_frames_per_s"] = all.frames_per_s;
+  if (options.run_tracking_study) {
+    std::vector<double> iou;
+    std::unique_ptr<InteractionPipeline> pipeline;
+    Rigid3d sim_from_pipeline;
+    const nlohmann::json study = TrackingStudy(options, iou, pipeline, sim_from_pipeline);
+    summary["tracking_study"] = study;
+    summary["ate_with_segmentation_m"] = study["ate_with_segmentation_m"];
+    summary["ate_without_segmentation_m"] = study["ate_without_segmentation_m"];
+    all.iou.insert(all.iou.end(), iou.begin(), iou.end());
+    summary["foreground_iou"] = Num(Mean(all.iou));
+    if (options.particles > 0) {
+      const nlohmann::json pr = ParticleRate(*pipeline, sim_from_pipeline, options.particles);
+      summary["particles"] = pr;
+      summary["particles_steps_per_s"] = pr.contains("steps_per_s") ? pr["steps_per_s"] : nlohmann::json();
+    }
+  }
   WriteJsonFile(options.out_dir + "/summary.json", summary);
   return summary;
 }

@@ -463,6 +463,23 @@ double SceneTracer::ClosestSceneSurfacePoint(const Eigen::Vector3d& p_in_world,
         *closest_in_world = (inst.instance_from_world.inverse() * user.closest).cast<double>();
     }
   }
+  // Embree's point queries skip its built-in sphere (point) primitives, so the exact spheres
+  // of the scene are measured here analytically (there are few).
+  for (const SceneObject& o : scene_.objects()) {
+    if (o.spheres.empty()) continue;
+    const Rigid3d world_from_object = o.PoseAt(time_);
+    for (const Eigen::Vector4f& sp : o.spheres) {
+      const Eigen::Vector3d c = world_from_object * sp.head<3>().cast<double>();
+      const Eigen::Vector3d v = p_in_world - c;
+      const double r = v.norm();
+      const double d = std::abs(r - sp[3]);
+      if (d < best) {
+        best = static_cast<float>(d);
+        if (closest_in_world)
+          *closest_in_world = r > 0 ? (c + v * (sp[3] / r)).eval() : (c + Eigen::Vector3d(0, 0, sp[3])).eval();
+      }
+    }
+  }
   return best;
 }
 

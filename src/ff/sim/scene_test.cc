@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "ff/core/error.h"
+#include "ff/sim/raycast.h"
 
 #include "testing/testing.h"
 
@@ -83,6 +84,22 @@ TEST(Scene, BadJsonScenesNameTheFileAndKey) {
       R"({"objects": [{"type": "sphere", "id": 1, "radius": 1, "material": {"albedo": [2, 0, 0]}}]})");
   EXPECT_NE(ErrorOf(bad_albedo).find("objects[0].material"), std::string::npos);
   EXPECT_NE(ErrorOf(dir + "/absent.json").find("absent.json"), std::string::npos);
+}
+
+TEST(SceneTracer, ClosestSurfacePointSeesMeshesAndExactSpheres) {
+  Scene s;
+  Material m;
+  s.AddPlane(Rigid3d(), 2.0, 2.0, m, 1, "floor");                 // z = 0
+  s.AddSphere(Eigen::Vector3d(0.5, 0, 0.5), 0.1, m, 2, "ball");  // exact sphere
+  SceneTracer t(s);
+  Eigen::Vector3d q;
+  // Above the floor, far from the ball: the floor point straight below.
+  EXPECT_NEAR(t.ClosestSceneSurfacePoint(Eigen::Vector3d(-0.5, 0.2, 0.3), &q), 0.3, 1e-5);
+  EXPECT_NEAR((q - Eigen::Vector3d(-0.5, 0.2, 0)).norm(), 0, 1e-5);
+  // Near the ball: its surface along the radius.
+  EXPECT_NEAR(t.ClosestSceneSurfacePoint(Eigen::Vector3d(0.5, 0, 0.65), &q), 0.05, 1e-5);
+  EXPECT_NEAR((q - Eigen::Vector3d(0.5, 0, 0.6)).norm(), 0, 1e-5);
+  EXPECT_NEAR(t.DistanceToSceneSurface(Eigen::Vector3d(0.5, 0.1, 0.5)), 0.0, 1e-5);
 }
 
 }  // namespace
