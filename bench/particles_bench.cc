@@ -1,0 +1,267 @@
+// Particle physics on the KinectFusion reconstruction of the simulated room (thesis 5.2.4):
+//
+//   build/bench/bench_particles [--benchmark_out=docs/bench/particles.json --benchmark_out_format=json]
+//
+// The room (`sim:room`, exact depth) is fused from its first 30 frames; its surface voxels
+// become the static particles and 20,000 dynamic particles are dropped over the desk and the
+// floor around it. Measured:
+//   BM_StaticExtraction       surface voxels of the fused volume -> static particles
+//   BM_SetStatic              binning them into the physics grid (sort)
+//   BM_PhysicsStep/S          one Step() (1/30 s of simulation) once the particles have landed,
+//                             S sub-steps (8: ParticleOptions defaults; 4: softer, cheaper)
+//   BM_TrackingOnly           one sim frame through fusion::Pipeline (the reference)
+//   BM_TrackingPlusPhysics/S  one frame through the Pipeline, then one Step(); counters give
+//                             the pipeline and physics milliseconds per iteration
+// Frames 30..89 are rendered once up front and replayed back and forth (30..89..30), so the
+// camera moves continuously and rendering is not timed. Gravity is the scene's -z rotated
+// into the fusion frame (the first camera's).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "ff/core/error.h"
+#include "ff/io/png.h"
+#include "ff/fusion/pipeline.h"
+#include "ff/particles/particle_system.h"
+#include "ff/particles/static_particles.h"
+#include "ff/sim/sim_source.h"
+
+namespace {
+
+using namespace ff;
+using Eigen::Vector3f;
+
+constexpr int kFusedFrames = 30;
+constexpr int kReplayFrames = 60;
+constexpr int kDynamic = 20000;
+constexpr int kLandingSteps = 45;  // 1.5 s: the heap has landed and spread
+
+struct Room {
+  std::unique_ptr<fusion::Pipeline> pipeline;
+  std::vector<Frame> replay;  // frames kFusedFrames.. (depth + calibration only)
+  particles::ParticleOptions options;
+  particles::StaticParticles statics;
+  std::vector<Vector3f> spawn;  // dynamic particles, fusion frame
+  std::string error;
+};
+
+Room& GetRoom() {
+  static Room room = [] {
+    Room r;
+    try {
+      sim::SimSource source(sim::ParseSimUri("room?frames=90&noise=none&color=0"));
+      r.pipeline = std::make_unique<fusion::Pipeline>(fusion::FusionOptions());
+      Frame frame;
+      for (int i = 0; source.Next(frame); ++i) {
+        if (i < kFusedFrames) {
+          r.pipeline->process(frame);
+        } else {
+          Frame f;
+          f.index = frame.index;
+          f.timestamp = frame.timestamp;
+          f.depth = frame.depth;
+          f.calibration = frame.calibration;
+          r.replay.push_back(std::move(f));
+        }
+      }
+      const fusion::TsdfVolume& volume = r.pipeline->volume();
+      // The fusion frame is the first camera's: rotate the scene's gravity (z-up) into it.
+      const Eigen::Matrix3f world_from_cam0 =
+          source.world_from_cam(0).rotation_matrix().cast<float>();
+      const Eigen::Vector3f cam0_origin_in_world = source.world_from_cam(0).translation().cast<float>();
+      r.options.gravity_mps2 = world_from_cam0.transpose() * Vector3f(0, 0, -9.81f);
+      r.options.bounds_min_m = volume.origin();
+      r.options.bounds_max_m = volume.origin() + volume.extent();
+      r.options.max_dynamic = kDynamic;
+      particles::ExtractStaticParticles(volume, r.pipeline->options().integration.truncation_m,
+                                        particles::StaticExtractOptions(), r.statics);
+      // A lattice of layers over the desk (top at z = 0.75, centred at (0, 0.6)) and the floor
+      // around it, from 0.9 m up, kept where it lies inside the volume.
+      const float spacing = 2.1f * r.options.radius_m;
+      const Vector3f margin = Vector3f::Constant(2 * r.options.radius_m);
+      for (int layer = 0; static_cast<int>(r.spawn.size()) < kDynamic && layer < 200; ++layer)
+        for (float y = 0.1f; y <= 1.1f && static_cast<int>(r.spawn.size()) < kDynamic; y += spacing)
+          for (float x = -0.8f; x <= 0.8f && static_cast<int>(r.spawn.size()) < kDynamic; x += spacing) {
+            const Vector3f p_world(x + 0.1f * spacing * (layer % 2), y, 0.9f + layer * spacing);
+            const Vector3f p = world_from_cam0.transpose() * (p_world - cam0_origin_in_world);
+            if ((p.array() > r.options.bounds_min_m.array() + margin.array()).all() &&
+                (p.array() < r.options.bounds_max_m.array() - margin.array()).all())
+              r.spawn.push_back(p);
+          }
+      FF_CHECK(static_cast<int>(r.spawn.size()) == kDynamic, "only ", r.spawn.size(),
+               " spawn points fit in the volume");
+    } catch (const Error& e) {
+      r.error = e.what();
+    }
+    return r;
+  }();
+  return room;
+}
+
+#define FF_NEED_ROOM(state)                \
+  Room& room = GetRoom();                  \
+  if (!room.error.empty()) {               \
+    state.SkipWithError(room.error.c_str()); \
+    return;                                \
+  }
+
+// The benchmark argument: sub-steps per Step(). 8 = the ParticleOptions defaults; 4 = a softer,
+// cheaper setting that keeps Check()'s stability bounds (spring 2500 1/s^2: a resting particle
+// sinks 4 mm; terminal speed 0.45 m/s).
+particles::ParticleOptions WithSubsteps(particles::ParticleOptions o, int substeps) {
+  if (substeps == 4) {
+    o.substeps = 4;
+    o.spring = 2500;
+    o.damping = 12;
+    o.shear = 2;
+    o.max_speed_mps = 0.45f;
+  }
+  return o;
+}
+
+// A system with the room's static particles and the dropped heap, after it has landed.
+std::unique_ptr<particles::ParticleSystem> LandedSystem(const Room& room, int substeps) {
+  auto sys = std::make_unique<particles::ParticleSystem>(WithSubsteps(room.options, substeps));
+  sys->SetStatic(room.statics.positions);
+  sys->AddDynamic(room.spawn, std::vector<Vector3f>(room.spawn.size(), Vector3f::Zero()));
+  for (int s = 0; s < kLandingSteps; ++s) sys->Step();
+  return sys;
+}
+
+double Ms(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double, std::milli>(d).count();
+}
+
+// With FF_PARTICLES_PNG=FILE set, BM_PhysicsStep/8 writes the final particle state seen from
+// the tracked camera: the Phong-shaded model (raycast) with the dynamic particles drawn as
+// shaded discs, occluded by the model where it is nearer (Figure 5.7 / 5.13 right).
+void RenderParticles(const Room& room, const particles::ParticleSystem& sys, const std::string& path) {
+  const Intrinsics& k = room.replay.front().calibration.depth;
+  const Rigid3d& world_from_cam = room.pipeline->world_from_cam();
+  fusion::ModelMaps maps;
+  room.pipeline->RaycastModel(world_from_cam, k, maps);
+  Image<Rgb8> image;
+  fusion::ShadePhong(maps, image);
+  Image<float> zbuf(k.width, k.height);
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) zbuf(x, y) = maps.depth(x, y) > 0 ? maps.depth(x, y) : 1e9f;
+  const Rigid3d cam_from_world = world_from_cam.inverse();
+  const float r = sys.options().radius_m;
+  for (int n = 0; n < sys.num_dynamic(); ++n) {
+    const Vector3f p = (cam_from_world * sys.position(n).cast<double>()).cast<float>();
+    if (p.z() < 0.1f) continue;
+    const Eigen::Vector2f c = k.project(p);
+    const float rp = static_cast<float>(k.fx) * r / p.z();
+    const int x0 = std::max(0, static_cast<int>(c.x() - rp)), x1 = std::min(k.width - 1, static_cast<int>(c.x() + rp));
+    const int y0 = std::max(0, static_cast<int>(c.y() - rp)), y1 = std::min(k.height - 1, static_cast<int>(c.y() + rp));
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        const float dx = (x - c.x()) / rp, dy = (y - c.y()) / rp, d2 = dx * dx + dy * dy;
+        if (d2 > 1) continue;
+        const float nz = std::sqrt(1 - d2);  // sphere normal towards the camera
+        const float z = p.z() - r * nz;
+        if (z >= zbuf(x, y)) continue;
+        zbuf(x, y) = z;
+        const float shade = 0.25f + 0.75f * nz;
+        image(x, y) = Rgb8{static_cast<uint8_t>(255 * shade), static_cast<uint8_t>(120 * shade),
+                           static_cast<uint8_t>(30 * shade)};
+      }
+  }
+  WritePngRgb(path, image);
+}
+
+void BM_StaticExtraction(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  const fusion::TsdfVolume& volume = room.pipeline->volume();
+  particles::StaticParticles out;
+  for (auto _ : state)
+    particles::ExtractStaticParticles(volume, room.pipeline->options().integration.truncation_m,
+                                      particles::StaticExtractOptions(), out);
+  state.counters["static_particles"] = static_cast<double>(out.size());
+  state.counters["occupied_bricks"] = static_cast<double>(volume.NumOccupiedBlocks());
+}
+BENCHMARK(BM_StaticExtraction)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_SetStatic(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  particles::ParticleSystem sys(room.options);
+  int kept = 0;
+  for (auto _ : state) kept = sys.SetStatic(room.statics.positions);
+  state.counters["static_particles"] = kept;
+}
+BENCHMARK(BM_SetStatic)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_PhysicsStep(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  auto sys = LandedSystem(room, static_cast<int>(state.range(0)));
+  for (auto _ : state) sys->Step();
+  const char* png = std::getenv("FF_PARTICLES_PNG");
+  if (png && state.range(0) == 8) RenderParticles(room, *sys, png);
+  state.counters["steps/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
+                                                 benchmark::Counter::kIsRate);
+  state.counters["dynamic"] = sys->num_dynamic();
+  state.counters["static"] = sys->num_static();
+  state.counters["substeps"] = sys->options().substeps;
+  state.counters["max_speed_mps"] = sys->Stats().max_speed_mps;
+}
+BENCHMARK(BM_PhysicsStep)->Arg(8)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3.0);
+
+// Frames kFusedFrames.. played forward then backward, so the camera path stays continuous.
+const Frame& ReplayFrame(const Room& room, int64_t i) {
+  const int n = static_cast<int>(room.replay.size());
+  const int period = 2 * (n - 1);
+  const int k = static_cast<int>(i % period);
+  return room.replay[k < n ? k : period - k];
+}
+
+void BM_TrackingOnly(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  fusion::Pipeline pipeline = *room.pipeline;  // a copy: each benchmark starts from the fused model
+  int64_t i = 0, lost = 0;
+  for (auto _ : state) {
+    const fusion::FrameResult r = pipeline.process(ReplayFrame(room, i++));
+    lost += r.tracking.state != fusion::TrackingState::kTracked;
+  }
+  state.counters["frames/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
+                                                  benchmark::Counter::kIsRate);
+  state.counters["lost_frames"] = static_cast<double>(lost);
+}
+BENCHMARK(BM_TrackingOnly)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(118);
+
+void BM_TrackingPlusPhysics(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  fusion::Pipeline pipeline = *room.pipeline;
+  auto sys = LandedSystem(room, static_cast<int>(state.range(0)));
+  int64_t i = 0, lost = 0;
+  double pipeline_ms = 0, physics_ms = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const fusion::FrameResult r = pipeline.process(ReplayFrame(room, i++));
+    const auto t1 = std::chrono::steady_clock::now();
+    sys->Step();
+    const auto t2 = std::chrono::steady_clock::now();
+    pipeline_ms += Ms(t1 - t0);
+    physics_ms += Ms(t2 - t1);
+    lost += r.tracking.state != fusion::TrackingState::kTracked;
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["iterations/s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
+  state.counters["pipeline_ms"] = pipeline_ms / n;
+  state.counters["physics_ms"] = physics_ms / n;
+  state.counters["physics_share"] = physics_ms / (physics_ms + pipeline_ms);
+  state.counters["lost_frames"] = static_cast<double>(lost);
+  state.counters["dynamic"] = sys->num_dynamic();
+  state.counters["static"] = sys->num_static();
+}
+BENCHMARK(BM_TrackingPlusPhysics)->Arg(8)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(118);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,167 @@
+// ParticleSystem: the particle physics of KinectFusion (thesis 5.2.4, Figures 5.7, 5.9, 5.13),
+// a discrete-element method on the CPU after Harada (GPU Gems 3, ch. 29) and Grand (2007).
+//
+// Three sets of equal spheres (radius `radius_m`):
+//   static      the reconstructed surface, one per surface voxel (static_particles.h); never move
+//   foreground  kinematic: set each frame from points of the moving foreground (the user's hand)
+//               with their velocities; they push dynamic particles but are not pushed back
+//   dynamic     simulated: gravity, contacts with all three sets, the bounds as walls
+// Each Step() advances `dt_s` in `substeps` equal sub-steps. A sub-step:
+//   1. for every dynamic particle (in parallel), visit the 27 grid cells around it in each set
+//      and sum the pair accelerations of every overlapping neighbour j (d = p_j - p_i,
+//      n = d / |d|, overlap = 2r - |d|, v = v_j - v_i):
+//        spring  -spring * overlap * n          (pushes apart)
+//        damping  damping * (v . n) n           (removes approach speed: inelastic)
+//        shear    shear * (v - (v . n) n)       (tangential drag: friction-like)
+//      and the same with each wall of the bounds as the other body;
+//   2. symplectic Euler: v += (gravity + a) h, |v| clamped to max_speed_mps, p += v h;
+//   3. re-bin the dynamic set: cell ids, radix sort, and reorder its arrays into cell order
+//      (structure of arrays, so neighbours' data are contiguous).
+// All particles have the same mass, so forces are written per unit mass (accelerations), and
+// pair accelerations are equal and opposite: momentum is conserved by dynamic-dynamic contacts.
+// Buffers are sized by the max_* options at construction; Step() does not allocate.
+// Units: metres, seconds; world frame = whatever frame the caller's points are in (the fusion
+// volume's frame, where "down" is rarely -z: give `gravity_mps2` in that frame).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ff/core/image.h"
+#include "ff/particles/grid.h"
+
+namespace ff::particles {
+
+struct ParticleOptions {
+  float radius_m = 0.01f;     // every sphere; the grid cell is one diameter (2 cm: a marble)
+  // Contact stiffness per unit mass, 1/s^2 (= spring / mass): a particle resting on one contact
+  // sinks g / spring = 1 mm, and one arriving at max_speed_mps stops within
+  // max_speed / sqrt(spring) = 9 mm, less than a radius (it cannot pass through).
+  float spring = 10000.0f;
+  float damping = 25.0f;      // normal damping per unit mass, 1/s (1/8 of critical for one
+                              // contact: bounces die out within a few contacts)
+  float shear = 4.0f;         // tangential damping per unit mass, 1/s (sliding/rolling drag)
+  // Gravity in the world frame, m/s^2. The built-in sim scenes are z-up; in the fusion frame
+  // (first camera, y down) rotate it by that camera's orientation.
+  Eigen::Vector3f gravity_mps2 = Eigen::Vector3f(0, 0, -9.81f);
+  float dt_s = 1.0f / 30;     // simulated time per Step(): one sensor frame
+  // Sub-steps per Step(). Explicit integration is stable while the stiffest mode of a pile
+  // is resolved: a particle in a dense heap has up to ~12 contacts, so Check() asks for
+  // sqrt(spring) * h <= 0.5 and (damping + shear) * h <= 0.15 with h = dt / substeps
+  // (defaults: 0.42 and 0.12).
+  int substeps = 8;
+  // Speed clamp (a terminal velocity). max_speed * h <= radius: no particle skips past a
+  // sphere within a sub-step; max_speed < sqrt(spring) * radius: none pushes through a contact.
+  float max_speed_mps = 0.9f;
+  // The simulation box (walls), world frame, metres: e.g. the fusion volume's extent.
+  Eigen::Vector3f bounds_min_m = Eigen::Vector3f(-1, -1, -1);
+  Eigen::Vector3f bounds_max_m = Eigen::Vector3f(1, 1, 1);
+  int max_dynamic = 1 << 16;      // buffer sizes, allocated once
+  int max_static = 1 << 22;
+  int max_foreground = 1 << 16;
+  void Check() const;
+};
+
+/// Totals over the dynamic particles. Energies are per kilogram of particle mass (all
+/// particles weigh the same): kinetic = sum v^2 / 2, potential = sum -gravity . p.
+struct ParticleStats {
+  int num_dynamic = 0;
+  int num_static = 0;
+  int num_foreground = 0;
+  double kinetic_energy = 0;   // J/kg
+  double potential_energy = 0; // J/kg, relative to the world origin
+  Eigen::Vector3d momentum = Eigen::Vector3d::Zero();  // sum v, (kg m/s)/kg
+  double max_speed_mps = 0;
+};
+
+class ParticleSystem {
+ public:
+  /// Checks the options and allocates every buffer. Throws ff::Error on bad options.
+  explicit ParticleSystem(const ParticleOptions& options = ParticleOptions());
+
+  /// Replaces the static set (points outside the bounds are dropped; they cannot be touched
+  /// except through the walls). Throws on a non-finite point or more than max_static points.
+  /// Returns how many were kept.
+  int SetStatic(const std::vector<Eigen::Vector3f>& positions);
+
+  /// Replaces the foreground set with kinematic points and their velocities (m/s).
+  void SetForeground(const std::vector<Eigen::Vector3f>& positions,
+                     const std::vector<Eigen::Vector3f>& velocities);
+  /// The same, velocities estimated from the previous foreground set: each point moves from
+  /// the nearest previous point within one diameter over `frame_dt_s`; 0 where there is none
+  /// (first frame, or a point that appeared).
+  void SetForeground(const std::vector<Eigen::Vector3f>& positions, float frame_dt_s);
+  void ClearForeground();
+
+  /// Adds dynamic particles. Throws when a point is non-finite or outside the bounds, or when
+  /// max_dynamic would be exceeded.
+  void AddDynamic(const std::vector<Eigen::Vector3f>& positions,
+                  const std::vector<Eigen::Vector3f>& velocities);
+  /// Adds `count` dynamic particles at rest on a lattice (spacing 1.05 diameters, seeded jitter
+  /// of +-1 % of a diameter) filling the box [lo, hi] from lo: x fastest, then y, then z. Throws
+  /// when the box, clipped to the bounds, does not hold `count`.
+  void Spawn(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, int count, uint32_t seed = 1);
+  void ClearDynamic();
+
+  /// Advances options().dt_s (options().substeps sub-steps).
+  void Step();
+
+  int num_dynamic() const { return n_; }
+  int num_static() const { return static_.size(); }
+  int num_foreground() const { return fg_.size(); }
+  /// Dynamic particles in the current (cell-sorted) order; ids()[n] says which particle slot n
+  /// holds (0, 1, ... in order of addition).
+  Eigen::Vector3f position(int n) const { return {x_[n], y_[n], z_[n]}; }
+  Eigen::Vector3f velocity(int n) const { return {vx_[n], vy_[n], vz_[n]}; }
+  const std::vector<uint32_t>& ids() const { return id_; }
+  std::vector<Eigen::Vector3f> Positions() const;
+  std::vector<Eigen::Vector3f> Velocities() const;
+  /// Static / foreground particle positions in their sorted order.
+  Eigen::Vector3f static_position(int n) const { return static_.position(n); }
+  Eigen::Vector3f foreground_position(int n) const { return fg_.position(n); }
+  Eigen::Vector3f foreground_velocity(int n) const { return {fg_.vx[n], fg_.vy[n], fg_.vz[n]}; }
+
+  ParticleStats Stats() const;
+  const ParticleOptions& options() const { return options_; }
+  double simulated_time_s() const { return time_s_; }
+
+ private:
+  // A cell-sorted set of particles that do not move during a sub-step (static, foreground).
+  // Velocities only for the foreground (vx.. stay empty for the static set).
+  struct FixedSet {
+    std::vector<float> x, y, z, vx, vy, vz;
+    std::vector<uint32_t> cells, kept;
+    CellTable table;
+    int size() const { return table.size(); }
+    Eigen::Vector3f position(int n) const { return {x[n], y[n], z[n]}; }
+    // Keeps the points inside [lo, hi] and sorts them by cell into x.. (and vx.. when v).
+    void Build(const GridGeometry& g, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi,
+               const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>* v);
+  };
+
+  void SubStep(float h);
+  void Rebin();  // cell ids of x_.., radix sort, reorder every dynamic array
+
+  ParticleOptions options_;
+  GridGeometry grid_;
+  FixedSet static_;
+  FixedSet fg_, fg_prev_;
+  // Dynamic set, structure of arrays in cell order, and the next state / reorder staging.
+  int n_ = 0;
+  std::vector<float> x_, y_, z_, vx_, vy_, vz_;
+  std::vector<float> tx_, ty_, tz_, tvx_, tvy_, tvz_;  // after the sub-step, unsorted
+  std::vector<uint32_t> id_, tid_, cells_;
+  uint32_t next_id_ = 0;
+  CellTable table_;
+  double time_s_ = 0;
+};
+
+/// Foreground points from a world-frame vertex map (e.g. the foreground's raycast): every
+/// `stride`-th pixel along x and y whose vertex is valid (finite and not all zero: the raycast
+/// writes zero where a ray missed). Reuses `out`.
+void SampleVertexMap(ImageView<const Eigen::Vector3f> vertices_world, int stride,
+                     std::vector<Eigen::Vector3f>& out);
+
+}  // namespace ff::particles

@@ -1,0 +1,443 @@
+// Tests of ff::particles: the grid against brute force, the DEM contacts against the
+// conservation laws, resting and pushing behaviour, and static extraction from a fused plane.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <set>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "ff/core/depth_processing.h"
+#include "ff/core/error.h"
+#include "ff/fusion/integrate.h"
+#include "ff/fusion/test_scene.h"
+#include "ff/particles/grid.h"
+#include "ff/particles/particle_system.h"
+#include "ff/particles/static_particles.h"
+
+namespace ff::particles {
+namespace {
+
+using Eigen::Vector3f;
+
+// No gravity, the bounds far away: a space where only the particles act.
+ParticleOptions FreeSpace() {
+  ParticleOptions o;
+  o.gravity_mps2 = Vector3f::Zero();
+  o.bounds_min_m = Vector3f(-0.5f, -0.5f, -0.5f);
+  o.bounds_max_m = Vector3f(0.5f, 0.5f, 0.5f);
+  o.max_dynamic = 4096;
+  return o;
+}
+
+// A square of static particles in the plane z = z0, spacing `spacing`, half-width `half`.
+std::vector<Vector3f> StaticPlane(float z0, float spacing, float half) {
+  std::vector<Vector3f> p;
+  for (float x = -half; x <= half; x += spacing)
+    for (float y = -half; y <= half; y += spacing) p.emplace_back(x, y, z0);
+  return p;
+}
+
+TEST(Grid, RadixSortMatchesStableSort) {
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<uint32_t> key(0, (1u << 22) - 1);
+  for (int n : {0, 1, 7, 1000, 50000}) {
+    std::vector<uint32_t> keys(n), values(n);
+    for (int i = 0; i < n; ++i) {
+      keys[i] = key(rng) % 5000;  // many duplicates: stability matters
+      values[i] = static_cast<uint32_t>(i);
+    }
+    std::vector<std::pair<uint32_t, uint32_t>> expected(n);
+    for (int i = 0; i < n; ++i) expected[i] = {keys[i], values[i]};
+    std::stable_sort(expected.begin(), expected.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<uint32_t> ks, vs;
+    RadixSortPairs(keys.data(), values.data(), n, 13, ks, vs);
+    for (int i = 0; i < n; ++i) {
+      ASSERT_EQ(keys[i], expected[i].first) << i;
+      ASSERT_EQ(values[i], expected[i].second) << i;
+    }
+  }
+}
+
+TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
+  const float cell = 0.05f;
+  const GridGeometry g = GridGeometry::Make(Vector3f(-0.3f, -0.2f, -0.1f), Vector3f(0.3f, 0.2f, 0.4f), cell);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> ux(-0.3f, 0.3f), uy(-0.2f, 0.2f), uz(-0.1f, 0.4f);
+  CellTable table;
+  table.Reset(g);
+  for (int round = 0; round < 2; ++round) {  // the second build must clear the first one's cells
+    const int n = round == 0 ? 6000 : 2500;
+    std::vector<Vector3f> p(n);
+    std::vector<uint32_t> cells(n);
+    for (int i = 0; i < n; ++i) {
+      p[i] = Vector3f(ux(rng), uy(rng), uz(rng));
+      cells[i] = g.CellOf(p[i].x(), p[i].y(), p[i].z());
+    }
+    table.Build(cells.data(), n);
+    ASSERT_EQ(table.size(), n);
+    for (int s = 1; s < n; ++s) ASSERT_LE(table.sorted_cells()[s - 1], table.sorted_cells()[s]);
+    for (int q = 0; q < 400; ++q) {
+      const Vector3f c(ux(rng), uy(rng), uz(rng));
+      std::vector<uint32_t> found;
+      ForEachNeighbourRun(table, c.x(), c.y(), c.z(), [&](uint32_t b, uint32_t e) {
+        for (uint32_t s = b; s < e; ++s) {
+          const uint32_t i = table.order()[s];
+          if ((p[i] - c).norm() < cell) found.push_back(i);
+        }
+      });
+      std::vector<uint32_t> expected;
+      for (int i = 0; i < n; ++i)
+        if ((p[i] - c).norm() < cell) expected.push_back(static_cast<uint32_t>(i));
+      std::sort(found.begin(), found.end());
+      EXPECT_EQ(found, expected) << "round " << round << " query " << q;  // no misses, no repeats
+    }
+  }
+}
+
+TEST(Particles, DroppedParticleComesToRestOneDiameterAboveStaticPlane) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.3f, -0.3f, -0.2f);
+  o.bounds_max_m = Vector3f(0.3f, 0.3f, 0.6f);
+  const float r = o.radius_m;
+  ParticleSystem sys(o);
+  // Static particles spaced like 7.8 mm voxels under 1 cm spheres.
+  EXPECT_GT(sys.SetStatic(StaticPlane(0.0f, 0.78f * r, 0.15f)), 1000);
+  // One dropped from 0.3 m, one thrown down at the speed limit.
+  sys.AddDynamic({Vector3f(0.0123f, -0.031f, 0.3f), Vector3f(-0.05f, 0.05f, 0.1f)},
+                 {Vector3f::Zero(), Vector3f(0, 0, -o.max_speed_mps)});
+  float lowest = 1;
+  for (int s = 0; s < 90; ++s) {  // 3 s
+    sys.Step();
+    for (int n = 0; n < sys.num_dynamic(); ++n) lowest = std::min(lowest, sys.position(n).z());
+  }
+  EXPECT_GT(lowest, 1.0f * r) << "a particle sank into the plane";
+  for (int n = 0; n < sys.num_dynamic(); ++n) {
+    EXPECT_GT(sys.position(n).z(), 1.8f * r) << "particle " << sys.ids()[n];
+    EXPECT_LT(sys.position(n).z(), 2.02f * r) << "particle " << sys.ids()[n];
+    EXPECT_LT(sys.velocity(n).norm(), 0.01f) << "particle " << sys.ids()[n];
+  }
+}
+
+TEST(Particles, HeadOnCollisionConservesMomentum) {
+  ParticleSystem sys(FreeSpace());
+  const Vector3f v0(0.6f, 0.02f, 0.0f), v1(-0.3f, 0.0f, 0.01f);
+  sys.AddDynamic({Vector3f(-0.1f, 0.0f, 0.0f), Vector3f(0.1f, 0.004f, 0.0f)}, {v0, v1});
+  const Eigen::Vector3d p0 = (v0 + v1).cast<double>();
+  for (int s = 0; s < 30; ++s) {
+    sys.Step();
+    EXPECT_LT((sys.Stats().momentum - p0).norm(), 1e-5) << "step " << s;
+  }
+  // They met (the contact lasts less than a step) and bounced: the left one (id 0) is still on
+  // the left, not through the other, and they now fly apart.
+  Vector3f left_p, right_p, left_v, right_v;
+  for (int n = 0; n < 2; ++n) {
+    (sys.ids()[n] == 0 ? left_p : right_p) = sys.position(n);
+    (sys.ids()[n] == 0 ? left_v : right_v) = sys.velocity(n);
+  }
+  EXPECT_LT(left_p.x(), right_p.x());
+  EXPECT_LT(left_v.x(), right_v.x());
+  EXPECT_LT(left_v.x(), 0.0f);  // it came in at +0.6 m/s
+}
+
+double CollisionEnergyRatio(float damping, float shear) {
+  ParticleOptions o = FreeSpace();
+  o.damping = damping;
+  o.shear = shear;
+  ParticleSystem sys(o);
+  sys.AddDynamic({Vector3f(-0.05f, 0, 0), Vector3f(0.05f, 0.005f, 0)},
+                 {Vector3f(0.5f, 0, 0), Vector3f(-0.5f, 0, 0)});
+  const double e0 = sys.Stats().kinetic_energy;
+  for (int s = 0; s < 20; ++s) sys.Step();
+  return sys.Stats().kinetic_energy / e0;
+}
+
+TEST(Particles, DampingDissipatesEnergy) {
+  const double elastic = CollisionEnergyRatio(0, 0);
+  const double damped = CollisionEnergyRatio(25, 4);
+  // Springs alone give the energy back (up to the integrator's error at contact onset).
+  EXPECT_NEAR(elastic, 1.0, 0.15);
+  EXPECT_LT(damped, 0.8 * elastic);
+  EXPECT_GT(damped, 0.0);
+  // A heap dropped into the box: total energy (kinetic + potential) only goes down.
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  ParticleSystem sys(o);
+  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  auto total = [&] {
+    const ParticleStats st = sys.Stats();
+    return st.kinetic_energy + st.potential_energy;
+  };
+  // Kinetic + potential energy leaves out what the contact springs hold while the heap is
+  // compressed, so it may rise briefly on a rebound; over the fall it must drop, and at rest it
+  // must stay put (no energy creeping in from the integrator).
+  const double start = total();
+  for (int s = 0; s < 60; ++s) sys.Step();
+  const double settled = total();
+  EXPECT_LT(settled, start - 0.05 * 9.81 * 300);  // the heap fell at least 5 cm on average
+  for (int s = 0; s < 30; ++s) {
+    sys.Step();
+    EXPECT_NEAR(total(), settled, 0.002 * std::abs(settled)) << "step " << s;
+  }
+  EXPECT_LT(sys.Stats().max_speed_mps, 0.05);  // at rest after 3 s
+}
+
+TEST(Particles, StayInsideTheBounds) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.1f, -0.08f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.08f, 0.2f);
+  ParticleSystem sys(o);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-1, 1);
+  std::vector<Vector3f> p, v;
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 6; ++j)
+      for (int k = 0; k < 2; ++k) {  // two layers: the heap's weight does not squash the floor contacts
+        p.emplace_back(-0.08f + i * 0.022f, -0.06f + j * 0.022f, 0.02f + k * 0.1f);
+        v.push_back(Vector3f(u(rng), u(rng), u(rng)).normalized() * 0.85f);
+      }
+  sys.AddDynamic(p, v);
+  const float r = o.radius_m;
+  for (int s = 0; s < 90; ++s) {
+    sys.Step();
+    for (int n = 0; n < sys.num_dynamic(); ++n) {
+      const Vector3f q = sys.position(n);
+      ASSERT_TRUE(q.allFinite() && (q.array() >= o.bounds_min_m.array()).all() &&
+                  (q.array() <= o.bounds_max_m.array()).all())
+          << "step " << s << " particle " << sys.ids()[n] << " at " << q.transpose();
+    }
+  }
+  // After 3 s the heap rests against the walls: no centre closer to a wall than 0.8 radius
+  // (the wall springs hold them; the hard clamp at the bounds only catches violent impacts).
+  for (int n = 0; n < sys.num_dynamic(); ++n) {
+    const Vector3f q = sys.position(n);
+    EXPECT_TRUE((q.array() > o.bounds_min_m.array() + 0.8f * r).all() &&
+                (q.array() < o.bounds_max_m.array() - 0.8f * r).all())
+        << "particle " << sys.ids()[n] << " at " << q.transpose();
+    EXPECT_LT(sys.velocity(n).norm(), 0.05f);
+  }
+}
+
+TEST(Particles, MovingForegroundPushesRestingParticles) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.3f, -0.2f, 0.0f);
+  o.bounds_max_m = Vector3f(0.5f, 0.2f, 0.3f);
+  const float r = o.radius_m;
+  ParticleSystem sys(o);
+  // A row of five particles resting on the floor wall along x.
+  std::vector<Vector3f> row;
+  for (int i = 0; i < 5; ++i) row.emplace_back(0.05f + i * 0.025f, 0.0f, r);
+  sys.AddDynamic(row, std::vector<Vector3f>(row.size(), Vector3f::Zero()));
+  for (int s = 0; s < 30; ++s) sys.Step();
+  double mean_x0 = 0;
+  for (int n = 0; n < 5; ++n) mean_x0 += sys.position(n).x() / 5;
+  // A kinematic "hand": a 1 cm-spaced patch in the y-z plane sweeping +x at 0.3 m/s, updated
+  // every frame with velocities estimated from the previous frame's points.
+  const float speed = 0.3f, dt = o.dt_s;
+  auto patch = [&](float x) {
+    std::vector<Vector3f> p;
+    for (int j = -4; j <= 4; ++j)
+      for (int k = 0; k <= 6; ++k) p.emplace_back(x, j * 0.01f, 0.002f + k * 0.01f);
+    return p;
+  };
+  float hand_x = -0.1f;
+  for (int s = 0; s < 30; ++s) {  // 1 s: the hand ends at x = 0.2
+    hand_x += speed * dt;
+    sys.SetForeground(patch(hand_x), dt);
+    if (s > 0) {
+      ASSERT_GT(sys.num_foreground(), 0);
+      for (int n = 0; n < sys.num_foreground(); ++n)
+        ASSERT_NEAR((sys.foreground_velocity(n) - Vector3f(speed, 0, 0)).norm(), 0.0, 1e-3);
+    }
+    sys.Step();
+  }
+  double mean_x1 = 0;
+  for (int n = 0; n < 5; ++n) {
+    mean_x1 += sys.position(n).x() / 5;
+    EXPECT_GT(sys.position(n).x(), hand_x + r) << "particle " << sys.ids()[n] << " is behind the hand";
+  }
+  EXPECT_GT(mean_x1 - mean_x0, 0.05) << "the particles were not pushed";
+  // Without the hand nothing moves them.
+  sys.ClearForeground();
+  EXPECT_EQ(sys.num_foreground(), 0);
+}
+
+TEST(Particles, SpawnFillsABoxAndRejectsTooMany) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.2f, -0.2f, 0.0f);
+  o.bounds_max_m = Vector3f(0.2f, 0.2f, 0.4f);
+  ParticleSystem sys(o);
+  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.3f), 500, 3);
+  EXPECT_EQ(sys.num_dynamic(), 500);
+  const std::vector<Vector3f> p = sys.Positions();
+  float closest = 1;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::size_t j = i + 1; j < p.size(); ++j) closest = std::min(closest, (p[i] - p[j]).norm());
+  EXPECT_GT(closest, 2 * o.radius_m);  // no overlaps at spawn
+  std::set<uint32_t> ids(sys.ids().begin(), sys.ids().begin() + sys.num_dynamic());
+  EXPECT_EQ(ids.size(), 500u);
+  EXPECT_THROW(sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(-0.05f, -0.05f, 0.15f), 100), Error);
+}
+
+TEST(Particles, BadOptionsAndInputsThrow) {
+  auto bad = [](auto change) {
+    ParticleOptions o;
+    change(o);
+    EXPECT_THROW(o.Check(), Error);
+    EXPECT_THROW(ParticleSystem{o}, Error);
+  };
+  bad([](ParticleOptions& o) { o.radius_m = 0; });
+  bad([](ParticleOptions& o) { o.radius_m = NAN; });
+  bad([](ParticleOptions& o) { o.spring = -1; });
+  bad([](ParticleOptions& o) { o.damping = -1; });
+  bad([](ParticleOptions& o) { o.substeps = 0; });
+  bad([](ParticleOptions& o) { o.substeps = 1; });  // h too long for the spring
+  bad([](ParticleOptions& o) { o.gravity_mps2.y() = INFINITY; });
+  bad([](ParticleOptions& o) { o.bounds_max_m.x() = o.bounds_min_m.x(); });
+  bad([](ParticleOptions& o) { o.max_speed_mps = 1.0f; });  // pushes through a contact
+  bad([](ParticleOptions& o) { o.damping = 100; });         // too stiff damping for h
+  bad([](ParticleOptions& o) { o.max_dynamic = 0; });
+  bad([](ParticleOptions& o) {
+    o.radius_m = 0.0005f;  // 2000^3 cells over the default bounds
+    o.max_speed_mps = 0.04f;
+  });
+  EXPECT_NO_THROW(ParticleOptions().Check());
+
+  ParticleOptions o = FreeSpace();
+  o.max_dynamic = 2;
+  o.max_foreground = 1;
+  ParticleSystem sys(o);
+  EXPECT_THROW(sys.AddDynamic({Vector3f(0, 0, 2)}, {Vector3f::Zero()}), Error);  // outside
+  EXPECT_THROW(sys.AddDynamic({Vector3f(0, NAN, 0)}, {Vector3f::Zero()}), Error);
+  EXPECT_THROW(sys.AddDynamic({Vector3f::Zero()}, {}), Error);
+  EXPECT_THROW(sys.AddDynamic({Vector3f::Zero(), Vector3f(0.1f, 0, 0), Vector3f(0.2f, 0, 0)},
+                              std::vector<Vector3f>(3, Vector3f::Zero())),
+               Error);  // more than max_dynamic
+  EXPECT_EQ(sys.num_dynamic(), 0);
+  EXPECT_THROW(sys.SetStatic({Vector3f(0, 0, INFINITY)}), Error);
+  EXPECT_THROW(sys.SetForeground({Vector3f::Zero(), Vector3f::Zero()}, 0.03f), Error);
+  EXPECT_THROW(sys.SetForeground({Vector3f::Zero()}, 0.0f), Error);
+  EXPECT_THROW(sys.SetForeground({Vector3f::Zero()}, {Vector3f(NAN, 0, 0)}), Error);
+  // Static points outside the bounds are dropped, not an error.
+  EXPECT_EQ(sys.SetStatic({Vector3f(0, 0, 0), Vector3f(3, 0, 0)}), 1);
+  std::vector<Vector3f> out;
+  VertexMap vm(4, 4);
+  vm.fill(Vector3f::Zero());
+  vm(1, 2) = Vector3f(0.1f, 0.2f, 0.3f);
+  vm(2, 2) = Vector3f(NAN, 0, 1);
+  SampleVertexMap(vm, 1, out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0], Vector3f(0.1f, 0.2f, 0.3f));
+  EXPECT_THROW(SampleVertexMap(vm, 0, out), Error);
+}
+
+// A plane z = plane_z fused from one view (as fusion_test does). By default 2 cm voxels with the
+// plane exactly midway between two layers of voxel centres (the tie case of the shell test).
+struct PlaneVolume {
+  float truncation = 0.06f;
+  float plane_z = 1.2f;
+  fusion::TsdfVolume volume;
+  explicit PlaneVolume(int dims = 64, float voxel = 0.02f, float z = 1.2f)
+      : truncation(3 * voxel),
+        plane_z(z),
+        volume(Eigen::Vector3i::Constant(dims), voxel, Vector3f(-0.64f, -0.64f, 0.5f)) {
+    const Intrinsics k(262.5, 262.5, 159.5, 119.5, 320, 240);
+    fusion::testing::AnalyticScene scene;
+    scene.planes.push_back({Eigen::Vector3d(0, 0, -1), -static_cast<double>(z)});
+    fusion::IntegrationOptions opt;
+    opt.truncation_m = truncation;
+    fusion::IntegrateDepth(scene.RenderDepth(k, Rigid3d()), k, Rigid3d(), z, opt, volume);
+  }
+};
+
+TEST(StaticParticles, PlaneVoxelsWithinHalfAVoxelOfThePlane) {
+  PlaneVolume pv;
+  const float voxel = pv.volume.voxel_size();
+  StaticExtractOptions opt;
+  opt.normals = true;
+  StaticParticles sp;
+  ExtractStaticParticles(pv.volume, pv.truncation, opt, sp);
+  ASSERT_EQ(sp.normals.size(), sp.size());
+  ASSERT_EQ(sp.blocks.size(), sp.size());
+  // The plane is seen over about 40 x 30 voxel columns (x, y in +-0.37 m / +-0.27 m at 1.2 m).
+  EXPECT_GT(sp.size(), 30u * 24u);
+  EXPECT_LT(sp.size(), 64u * 64u);  // one shell voxel per column, not a thick slab
+  int interior = 0;
+  for (std::size_t n = 0; n < sp.size(); ++n) {
+    EXPECT_LE(std::abs(sp.positions[n].z() - 1.2f), 0.5f * voxel + 1e-4f) << n;
+    if (std::abs(sp.positions[n].x()) < 0.2f && std::abs(sp.positions[n].y()) < 0.15f) {
+      ++interior;
+      EXPECT_LT(sp.normals[n].z(), -0.95f) << n;  // towards the camera (free space)
+    }
+  }
+  EXPECT_GT(interior, 300);
+}
+
+TEST(StaticParticles, IncrementalUpdateMatchesFullExtraction) {
+  PlaneVolume pv;
+  const StaticExtractOptions opt;
+  StaticParticles full;
+  ExtractStaticParticles(pv.volume, pv.truncation, opt, full);
+  ASSERT_GT(full.size(), 0u);
+  // Forget one brick that holds surface points (weight 0 = unobserved) ...
+  const uint32_t brick = full.blocks[full.size() / 2];
+  const std::size_t in_brick = std::count(full.blocks.begin(), full.blocks.end(), brick);
+  uint32_t* v = pv.volume.data() + static_cast<std::size_t>(brick) * fusion::TsdfVolume::kBrickVoxels;
+  std::fill_n(v, fusion::TsdfVolume::kBrickVoxels, fusion::PackVoxel(1.0f, 0));
+  // ... and update just that brick plus one unchanged brick.
+  StaticParticles inc = full;
+  const uint32_t other = full.blocks[0];
+  UpdateStaticParticles(pv.volume, pv.truncation, opt, {brick, other}, inc);
+  StaticParticles again;
+  ExtractStaticParticles(pv.volume, pv.truncation, opt, again);
+  EXPECT_EQ(inc.size(), full.size() - in_brick);
+  auto as_set = [](const StaticParticles& s) {
+    std::set<std::tuple<float, float, float>> out;
+    for (const Vector3f& p : s.positions) out.insert({p.x(), p.y(), p.z()});
+    return out;
+  };
+  EXPECT_EQ(as_set(inc), as_set(again));
+  EXPECT_THROW(UpdateStaticParticles(pv.volume, pv.truncation, opt, {1u << 30}, inc), Error);
+}
+
+TEST(StaticParticles, BadInputsThrow) {
+  PlaneVolume pv;
+  StaticParticles sp;
+  StaticExtractOptions opt;
+  EXPECT_THROW(ExtractStaticParticles(pv.volume, 0.0f, opt, sp), Error);
+  EXPECT_THROW(ExtractStaticParticles(pv.volume, NAN, opt, sp), Error);
+  opt.max_distance_voxels = 3.5f;  // 7 cm, beyond the 6 cm truncation
+  EXPECT_THROW(ExtractStaticParticles(pv.volume, pv.truncation, opt, sp), Error);
+  opt.max_distance_voxels = 0.2f;
+  EXPECT_THROW(ExtractStaticParticles(pv.volume, pv.truncation, opt, sp), Error);
+  EXPECT_THROW(ExtractStaticParticles(fusion::TsdfVolume(), 0.025f, StaticExtractOptions(), sp), Error);
+}
+
+TEST(StaticParticles, ParticleRestsOnAFusedSurface) {
+  // End to end: the static particles of a fused plane (1 cm voxels, as fine as the 1 cm spheres
+  // need) hold a dynamic particle dropped towards them (gravity +z here: the plane faces the
+  // camera at the origin).
+  PlaneVolume pv(128, 0.01f, 1.203f);
+  StaticParticles sp;
+  ExtractStaticParticles(pv.volume, pv.truncation, StaticExtractOptions(), sp);
+  ParticleOptions o;
+  o.gravity_mps2 = Vector3f(0, 0, 9.81f);
+  o.bounds_min_m = pv.volume.origin();
+  o.bounds_max_m = pv.volume.origin() + pv.volume.extent();
+  ParticleSystem sys(o);
+  EXPECT_EQ(sys.SetStatic(sp.positions), static_cast<int>(sp.size()));
+  sys.AddDynamic({Vector3f(0.05f, 0.03f, 0.9f)}, {Vector3f::Zero()});
+  for (int s = 0; s < 90; ++s) sys.Step();
+  // The shell voxels nearest the plane are at z = 1.205: the particle rests on them, about a
+  // diameter before them (less where it sits in a hollow between four), and does not pass.
+  const float r = o.radius_m;
+  EXPECT_LT(sys.position(0).z(), 1.205f - 1.8f * r);
+  EXPECT_GT(sys.position(0).z(), 1.205f - 2.05f * r);
+  EXPECT_LT(sys.velocity(0).norm(), 0.01f);
+}
+
+}  // namespace
+}  // namespace ff::particles
