@@ -25,6 +25,9 @@ void SegmentationOptions::Check() const {
   FF_CHECK(max_depth_jump_m > 0, "segmentation.max_depth_jump_m must be positive");
   FF_CHECK(min_component_px >= 1, "segmentation.min_component_px must be >= 1");
   FF_CHECK(dilate_px >= 0 && dilate_px <= 32, "segmentation.dilate_px must lie in 0..32");
+  FF_CHECK(min_consistent_neighbours >= 0 && min_consistent_neighbours <= 4,
+           "segmentation.min_consistent_neighbours must lie in 0..4");
+  FF_CHECK(neighbour_depth_m > 0, "segmentation.neighbour_depth_m must be positive");
 }
 
 void ForegroundOptions::Check() const {

@@ -19,6 +19,10 @@ struct SegmentationOptions {
   // fingertips close to a surface stay foreground while the surface itself does not.
   float grow_gap_m = 0.008f;
   float max_depth_jump_m = 0.03f;  // neighbours closer in depth than this are connected (c)
+  // Flying pixels (depths between a silhouette and what lies behind it) would join the hand to
+  // the background: a candidate needs this many of its 4 neighbours within neighbour_depth_m.
+  int min_consistent_neighbours = 2;
+  float neighbour_depth_m = 0.015f;
   int min_component_px = 120;      // smaller patches are sensor noise (c)
   int dilate_px = 2;               // the mask given to the next frame's tracking grows by this (d)
   void Check() const;

@@ -86,10 +86,20 @@ void SegmentForeground(ImageView<const float> gap, ImageView<const float> depth,
   out.mask.resize(w, h);
   // Candidates: every pixel in front of the model by more than the growth gap (including
   // measurements where the model has nothing, which may join but not seed a component).
+  const float nd = options.neighbour_depth_m;
   for (int y = 0; y < h; ++y) {
     const float* g = gap.row(y);
     uint8_t* m = out.mask.row(y);
-    for (int x = 0; x < w; ++x) m[x] = g[x] > options.grow_gap_m ? 1 : 0;
+    for (int x = 0; x < w; ++x) {
+      m[x] = 0;
+      if (!(g[x] > options.grow_gap_m)) continue;
+      const float z = depth(x, y);
+      const int consistent = (x > 0 && std::abs(depth(x - 1, y) - z) < nd) +
+                             (x + 1 < w && std::abs(depth(x + 1, y) - z) < nd) +
+                             (y > 0 && std::abs(depth(x, y - 1) - z) < nd) +
+                             (y + 1 < h && std::abs(depth(x, y + 1) - z) < nd);
+      m[x] = consistent >= options.min_consistent_neighbours ? 1 : 0;
+    }
   }
   std::vector<int> sizes;
   LabelComponents(out.mask, depth, options.max_depth_jump_m, out.labels, sizes, scratch);
