@@ -64,14 +64,7 @@ EventLog::EventLog(const std::string& path)
   open_ = true;
 }
 
-EventLog::~EventLog() {
-  if (!open_) return;
-  try {
-    Close();
-  } catch (...) {
-    Abandon();
-  }
-}
+EventLog::~EventLog() { Abandon(); }
 
 void EventLog::WriteLine(const nlohmann::json& j) {
   FF_CHECK(open_, path_, ": event log already closed");

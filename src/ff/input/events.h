@@ -85,8 +85,8 @@ nlohmann::json ToJson(const ObjectPose& e);
 nlohmann::json ToJson(const SegmentationEvent& e);
 
 /// Appends events as JSON lines to `<path>`. The file is written under a temporary name and
-/// renamed over `path` by Close() (also by the destructor unless Abandon() was called), so a
-/// failed job leaves no half-written log.
+/// renamed over `path` only by Close(); destroyed without Close() (a job that failed part way)
+/// it removes the temporary, so no half-written log is ever left behind.
 class EventLog {
  public:
   explicit EventLog(const std::string& path);

@@ -208,6 +208,11 @@ TEST(EventLog, WritesJsonLinesOnlyWhenClosed) {
     log.WriteLine({{"x", 1}});
     log.Abandon();
   }
+  {
+    EventLog log(dir + "/unfinished.jsonl");  // destroyed without Close(): a failed job
+    log.WriteLine({{"x", 1}});
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/unfinished.jsonl"));
   EXPECT_FALSE(std::filesystem::exists(dir + "/abandoned.jsonl"));
   int files = 0;
   for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir)) ++files;
