@@ -11,6 +11,7 @@ void AddEvalCommand(CLI::App& app);      // freeform eval trajectory|...    (cmd
 void AddFuseCommand(CLI::App& app);      // freeform fuse                   (cmd_fuse.cc)
 void AddSimCommand(CLI::App& app);       // freeform sim render             (cmd_sim.cc)
 void AddTouchEvalCommand(CLI::App& app); // freeform eval touch             (cmd_interact.cc)
+void AddDigitsCommand(CLI::App& app);    // freeform digits run|eval        (cmd_digits.cc)
 
 /// The `eval` subcommand group (created on first call, requires one subcommand); later work
 /// adds `eval touch` etc. to it. AddEvalCommand adds `eval trajectory`.   (cmd_eval.cc)

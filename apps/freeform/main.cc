@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   ff::cli::AddFuseCommand(app);
   ff::cli::AddSimCommand(app);
   ff::cli::AddTouchEvalCommand(app);
+  ff::cli::AddDigitsCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

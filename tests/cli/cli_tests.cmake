@@ -119,3 +119,34 @@ ff_cli_test(fuse_truncated_png ARGS "fuse|--input|tum:${S}/tum_truncated|--out|$
             STDERR "${E}.*" NO_FILE ${S}/fuse_trunc/trajectory.tum)
 ff_cli_test(fuse_sim_small ARGS "fuse|--input|sim:room?frames=6|--out|${S}/fuse_ok|--quiet"
             RC 0 STDOUT "fuse: 6 frames \\(6 tracked, 0 lost\\)" REQUIRE ${S})
+
+# digits: bad input fails with one line and writes nothing; a tiny built-in run succeeds
+ff_cli_test(digits_eval_missing_poses ARGS "digits|eval|--poses|${S}/no_such_poses.json|--out|${S}/digits_missing"
+            STDERR "${E}.*no_such_poses.json" NO_FILE ${S}/digits_missing)
+ff_cli_test(digits_eval_corrupt_poses ARGS "digits|eval|--poses|${S}/traj/gt.txt|--out|${S}/digits_corrupt"
+            STDERR "${E}.*gt.txt" NO_FILE ${S}/digits_corrupt)
+ff_cli_test(digits_eval_bad_rate ARGS "digits|eval|--rate|0|--out|${S}/digits_rate"
+            STDERR "${E}digits eval: rate must be in .* Hz, got 0" NO_FILE ${S}/digits_rate)
+ff_cli_test(digits_run_bad_weights ARGS "digits|run|--input|builtin|--lambda-led|0|--lambda-las|0|--out|${S}/digits_w"
+            STDERR "${E}ik: lambda_led and lambda_las" NO_FILE ${S}/digits_w)
+ff_cli_test(digits_run_missing_input ARGS "digits|run|--input|${S}/nope.json|--out|${S}/digits_nope"
+            STDERR "${E}.*nope.json" NO_FILE ${S}/digits_nope)
+ff_cli_test(digits_run_small ARGS "digits|run|--input|builtin|--duration|0.2|--calibration-views|6|--out|${S}/digits_ok"
+            RC 0 STDOUT "\"overlays\": 2" REQUIRE ${S})
+
+# interaction layer (fuse --interact, eval touch): bad input fails with one line and writes
+# nothing; a short interactive run on the simulator succeeds
+ff_cli_test(fuse_interact_bad_ar ARGS "fuse|--input|sim:desk?frames=2|--out|${S}/fi_ar|--interact|--ar|cone:1@0,0,1"
+            STDERR "${E}--ar 'cone:1@0,0,1': unknown kind 'cone'" NO_FILE ${S}/fi_ar)
+ff_cli_test(fuse_interact_bad_ar_position ARGS "fuse|--input|sim:desk?frames=2|--out|${S}/fi_arp|--interact|--ar|sphere:0.1@0,x,1"
+            STDERR "${E}--ar 'sphere:0.1@0,x,1': 'x' is not a number" NO_FILE ${S}/fi_arp)
+ff_cli_test(fuse_overlay_needs_interact ARGS "fuse|--input|sim:desk?frames=2|--out|${S}/fi_ov|--overlay-every|5"
+            STDERR "freeform: error: .*--overlay-every.*requires.*--interact" NO_FILE ${S}/fi_ov)
+ff_cli_test(fuse_interact_missing_input ARGS "fuse|--input|tum:${S}/no_such_dir|--out|${S}/fi_missing|--interact"
+            STDERR "${E}.*no_such_dir: no such directory" NO_FILE ${S}/fi_missing)
+ff_cli_test(fuse_interact_small ARGS "fuse|--input|sim:desk?frames=20&path=static|--out|${S}/fi_ok|--interact|--overlay-every|10|--ar|sphere:0.05@0,0,1|--no-mesh|--quiet"
+            RC 0 STDOUT "fuse --interact: 20 frames \\(20 tracked\\)" REQUIRE ${S})
+ff_cli_test(eval_touch_not_sim ARGS "eval|touch|--input|tum:${S}/no_such_dir|--out|${S}/et_tum"
+            STDERR "${E}eval touch: --input must be a sim: source" NO_FILE ${S}/et_tum)
+ff_cli_test(eval_touch_no_hand ARGS "eval|touch|--input|sim:desk?frames=2|--out|${S}/et_nohand"
+            STDERR "${E}eval touch: sim:desk\\?frames=2 has no hand" NO_FILE ${S}/et_nohand)

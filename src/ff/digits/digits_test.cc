@@ -1,0 +1,373 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "ff/core/error.h"
+#include "ff/digits/calibration.h"
+#include "ff/digits/digits_job.h"
+#include "ff/digits/image_steps.h"
+#include "ff/digits/kinematics.h"
+#include "ff/digits/pipeline.h"
+#include "ff/sim/digits_sensor.h"
+#include "ff/sim/hand_sequence.h"
+#include "ff/sim/raycast.h"
+
+namespace ff::digits {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+sim::DigitsSensorOptions NoiseFree() {
+  sim::DigitsSensorOptions o;
+  o.noise = false;
+  o.blur = false;
+  o.imu_noise_rad = 0;
+  o.imu_drift_rad_per_s = 0;
+  return o;
+}
+
+// The exact calibration of a simulated device (no estimation error).
+DigitsCalibration ExactCalibration(const sim::DigitsSensorOptions& o) {
+  DigitsCalibration c;
+  c.intrinsics = o.intrinsics();
+  const Eigen::Vector4d p = o.laser_plane_cam();
+  c.laser_plane.normal = p.head<3>();
+  c.laser_plane.d = p.w();
+  c.laser_origin_cam = o.laser_origin_cam();
+  c.hand_from_camera = o.hand_from_camera_straight();
+  c.led_k_dn_m2 = o.led_dn * o.skin_ir_reflectance * 0.01;
+  return c;
+}
+
+struct Rig {
+  explicit Rig(const sim::DigitsSensorOptions& o) : scene(sim::DigitsBackgroundScene()), tracer(scene), sensor(o) {}
+  const sim::DigitsFrames& Render(const sim::HandPose& p) {
+    pose = p;
+    pose.world_from_hand = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY())),
+                                   Eigen::Vector3d(0, 0, 0.9));
+    surface = sim::BuildHandSurface(shape, sim::ForwardKinematics(shape, pose));
+    tracer.SetHand(&surface);
+    sensor.Render(tracer, pose.world_from_hand, 3, 0, 0.0, frames);
+    return frames;
+  }
+  sim::Scene scene;
+  sim::SceneTracer tracer;
+  sim::DigitsSensor sensor;
+  sim::HandShape shape;
+  sim::HandPose pose;
+  sim::HandSurface surface;
+  sim::DigitsFrames frames;
+};
+
+TEST(DigitsSteps, SubtractAmbientSaturatesAndChecksSizes) {
+  Image<uint8_t> a(4, 2, 10), l(4, 2, 5), e(4, 2, 200), lo, eo;
+  l(1, 0) = 250;
+  SubtractAmbient(a, l, e, lo, eo);
+  EXPECT_EQ(lo(0, 0), 0);
+  EXPECT_EQ(lo(1, 0), 240);
+  EXPECT_EQ(eo(3, 1), 190);
+  Image<uint8_t> wrong(3, 2, 0);
+  EXPECT_THROW(SubtractAmbient(a, wrong, e, lo, eo), ff::Error);
+}
+
+TEST(DigitsSteps, DownsampleAverages) {
+  Image<uint8_t> img(8, 4, 0);
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 4; ++x) img(x, y) = 100;
+  Image<float> s;
+  DownsampleLed(img, 4, s);
+  ASSERT_EQ(s.width(), 2);
+  EXPECT_FLOAT_EQ(s(0, 0), 100.f);
+  EXPECT_FLOAT_EQ(s(1, 0), 0.f);
+  EXPECT_THROW(DownsampleLed(img, 3, s), ff::Error);
+}
+
+// A synthetic "hand": a palm block at the bottom with three fingers rising from it.
+Image<float> SyntheticHand(int w, int h) {
+  Image<float> img(w, h, 0.f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const bool palm = y >= h / 2 && x >= 10 && x < w - 10;
+      const bool finger = y >= 8 && ((x >= 12 && x < 22) || (x >= 26 && x < 36) || (x >= 40 && x < 50));
+      if (palm || finger) img(x, y) = 60.f + 20.f * std::sin(0.3f * static_cast<float>(x));
+    }
+  return img;
+}
+
+TEST(DigitsSteps, ValleysAreTheConcavitiesBetweenFingers) {
+  const Image<float> img = SyntheticHand(60, 60);
+  SegmentationOptions o;
+  Image<uint8_t> mask;
+  const std::vector<Valley> v = FindValleys(img, o, mask);
+  ASSERT_EQ(v.size(), 2u);
+  std::vector<int> xs = {v[0].point.x(), v[1].point.x()};
+  std::sort(xs.begin(), xs.end());
+  EXPECT_NEAR(xs[0], 23.5, 2.0);
+  EXPECT_NEAR(xs[1], 37.5, 2.0);
+  EXPECT_NEAR(v[0].point.y(), 30, 2);
+}
+
+TEST(DigitsSteps, SeamFollowsTheEdgeBetweenTouchingFingers) {
+  // Two touching "fingers" of different brightness below a valley at (30, 10); the edge between
+  // them drifts right by one pixel every 4 rows. The seam must follow it, not the prior line.
+  const int w = 64, h = 48;
+  Image<float> img(w, h, 0.f);
+  for (int y = 10; y < h; ++y) {
+    const int edge = 30 + (y - 10) / 4;
+    for (int x = 10; x < 54; ++x) img(x, y) = x < edge ? 80.f : 40.f;
+  }
+  SeamPrior prior;
+  const double prior_x[kNumSeams] = {4, 30, 56, 62};
+  for (int s = 0; s < kNumSeams; ++s) prior.line[s] = Eigen::Vector3d(prior_x[s], 10, 0);
+  for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = r;
+  std::vector<Valley> valleys = {{Eigen::Vector2i(30, 10), 5}};
+  SegmentationOptions o;
+  Image<float> sobel;
+  Seams seams;
+  CarveSeams(img, valleys, prior, o, sobel, seams);
+  EXPECT_TRUE(seams.from_valley[1]);
+  for (int y = 12; y < h - 1; y += 5) {
+    const int edge = 30 + (y - 10) / 4;
+    EXPECT_NEAR(seams.at(1, y), edge - 0.5, 1.01) << "row " << y;
+  }
+  EXPECT_EQ(seams.Region(20, 30), 1);
+  EXPECT_EQ(seams.Region(40, 30), 2);
+}
+
+TEST(DigitsSteps, LaserBlobsAreSplitAtSeamsAndTriangulated) {
+  // A pinhole camera and the plane y = 0.01 (normal -y: -y + 0.01 = 0).
+  const Intrinsics K(200, 200, 63.5, 47.5, 128, 96);
+  Plane plane;
+  plane.normal = Eigen::Vector3d(0, -1, 0);
+  plane.d = 0.01;
+  Image<uint8_t> laser(128, 96, 0);
+  // One merged horizontal blob across the seam at x = 64 (row 60), plus noise specks.
+  for (int y = 59; y <= 61; ++y)
+    for (int x = 40; x < 90; ++x) laser(x, y) = 200;
+  laser(5, 5) = 255;
+  Seams seams;
+  seams.rows = 24;
+  seams.x.assign(kNumSeams * 24, 0.f);
+  const float seam_x[kNumSeams] = {2.f, 15.75f, 40.f, 50.f};  // downsampled (factor 4)
+  for (int s = 0; s < kNumSeams; ++s)
+    for (int r = 0; r < 24; ++r) seams.x[s * 24 + r] = seam_x[s];
+  SeamPrior prior;
+  for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = 4 - r;
+  LaserOptions o;
+  LaserScratch scratch;
+  std::array<LaserPoint, kNumDigits> out;
+  DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d::Zero(), nullptr, o, scratch, out);
+  // Regions 1 (x < 64) and 2 (x >= 64) -> digits 3 and 2.
+  ASSERT_TRUE(out[3].valid);
+  ASSERT_TRUE(out[2].valid);
+  EXPECT_FALSE(out[0].valid);
+  EXPECT_NEAR(out[3].centroid_px.x(), 51.5, 0.6);
+  EXPECT_NEAR(out[2].centroid_px.x(), 76.5, 0.6);
+  for (int d : {2, 3}) {
+    EXPECT_NEAR(out[d].point_cam.y(), 0.01, 1e-9);
+    // Back-projection: the point projects onto the centroid.
+    const Eigen::Vector3d& p = out[d].point_cam;
+    EXPECT_NEAR(K.fx * p.x() / p.z() + K.cx, out[d].centroid_px.x(), 1e-6);
+    EXPECT_NEAR(K.fy * p.y() / p.z() + K.cy, 60.0, 1e-6);
+  }
+  // Re-running reuses the scratch and gives the same answer.
+  std::array<LaserPoint, kNumDigits> again;
+  DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d::Zero(), nullptr, o, scratch, again);
+  EXPECT_EQ(again[3].pixels, out[3].pixels);
+}
+
+TEST(DigitsSteps, FingertipTemplateFindsASphere) {
+  // LED image of a sphere (radius 8 mm at 12 cm) in front of the camera, shaded as the sensor
+  // does (inverse square, Lambert, cos beam), downsampled; the detector must find its centre.
+  const Intrinsics K(70, 70, 39.5, 29.5, 80, 60);  // already the downsampled grid (factor 1)
+  const Eigen::Vector3d c(0.01, -0.005, 0.12);
+  const double r = 0.008, k = 0.6;
+  Image<float> img(80, 60, 0.f);
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) {
+      const Eigen::Vector3d d = Eigen::Vector3d((x - K.cx) / K.fx, (y - K.cy) / K.fy, 1).normalized();
+      const double b = d.dot(c), disc = b * b - c.squaredNorm() + r * r;
+      if (disc < 0) continue;
+      const double t = b - std::sqrt(disc);
+      const Eigen::Vector3d p = t * d, n = (p - c).normalized();
+      img(x, y) = static_cast<float>(k * std::max(0.0, -n.dot(d)) * d.z() / (t * t));
+    }
+  Image<uint8_t> mask(80, 60, 0);
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) mask(x, y) = img(x, y) > 5 ? 255 : 0;
+  Seams seams;
+  seams.rows = 60;
+  seams.x.assign(kNumSeams * 60, -10.f);  // everything in region 4
+  SeamPrior prior;
+  for (int i = 0; i < kNumDigits; ++i) prior.region_digit[i] = i;
+  FingertipOptions o;
+  FingertipScratch scratch;
+  std::vector<Fingertip> tips;
+  DetectFingertips(img, mask, seams, prior, 1, K, k, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u) << "one sphere, one peak";
+  const double u = K.fx * c.x() / c.z() + K.cx, v = K.fy * c.y() / c.z() + K.cy;
+  EXPECT_NEAR(tips[0].peak_px.x(), u, 1.0);
+  EXPECT_NEAR(tips[0].peak_px.y(), v, 1.0);
+  EXPECT_NEAR(tips[0].depth_m, c.z() - r, 0.01);
+  EXPECT_EQ(tips[0].region_digit, 4);
+}
+
+TEST(DigitsCalibrationTest, FitPlaneRecoversAPlaneAndRejectsColinearPoints) {
+  std::vector<Eigen::Vector3d> pts;
+  const Eigen::Vector3d n = Eigen::Vector3d(0.1, -1, 0.3).normalized();
+  const Eigen::Vector3d u = n.unitOrthogonal(), v = n.cross(u);
+  for (int i = 0; i < 30; ++i) pts.push_back(0.05 * n + 0.01 * (i % 5) * u + 0.013 * (i / 5) * v);
+  double rms = 1;
+  const Plane p = FitPlane(pts, &rms);
+  EXPECT_LT(rms, 1e-9);
+  EXPECT_NEAR(std::abs(p.normal.dot(n)), 1.0, 1e-9);
+  EXPECT_NEAR(std::abs(p.d), 0.05, 1e-9);
+  std::vector<Eigen::Vector3d> line = {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(2, 0, 0)};
+  EXPECT_THROW(FitPlane(line), ff::Error);
+}
+
+TEST(DigitsCalibrationTest, LaserPlaneCalibrationRecoversTheSimulatedPlane) {
+  const sim::DigitsSensorOptions o;  // with sensor noise
+  CalibrationSessionOptions session;
+  const SimulatedCalibration cal = CalibrateSimulatedDevice(o, sim::HandShape(), session);
+  EXPECT_LT(cal.intrinsics.rms_px, 0.5);
+  EXPECT_NEAR(cal.calibration.intrinsics.fx, o.fx, 2.0);
+  EXPECT_NEAR(cal.calibration.intrinsics.cx, o.cx, 3.0);
+  EXPECT_NEAR(cal.calibration.intrinsics.distortion.k1, o.k1, 0.02);
+  EXPECT_LT(cal.plane_normal_error_deg, 0.5);
+  EXPECT_LT(cal.plane_offset_error_mm, 0.5);
+  EXPECT_GE(cal.laser.views_used, 3);
+}
+
+TEST(DigitsCalibrationTest, LaserPlaneNeedsThreeViews) {
+  const sim::DigitsSensorOptions o;
+  sim::DigitsSensor sensor(o);
+  sim::CheckerboardTarget target;
+  const auto poses = CalibrationTargetPoses(target, 3, o.laser_origin_cam(), o.laser_center_dir_cam());
+  std::vector<sim::DigitsFrames> views(2);
+  for (int i = 0; i < 2; ++i) sensor.RenderTarget(target, poses[i], 1, i, views[i]);
+  EXPECT_THROW(CalibrateLaserPlane(views, target, o.intrinsics()), ff::Error);
+}
+
+TEST(DigitsKinematics, ModelLaserPointMatchesTheRenderedLaser) {
+  // The model's laser centroid (sphere-traced capsules) lies where the rendered laser is.
+  const sim::DigitsSensorOptions o = NoiseFree();
+  const DigitsCalibration cal = ExactCalibration(o);
+  Rig rig(o);
+  sim::HandPose pose;
+  pose.angles[sim::kMiddle] = DigitAngles(sim::kMiddle, 30 * kDeg, 45 * kDeg, 0);
+  rig.Render(pose);
+  DigitsPipeline pipeline(cal, DigitsOptions());
+  const DigitsResult& r = pipeline.Process(rig.frames);
+  ASSERT_TRUE(r.laser[sim::kMiddle].valid);
+  Eigen::Vector3d model;
+  ASSERT_TRUE(ModelLaserPoint(cal, sim::kMiddle, pose.angles[sim::kMiddle], 0.4 * kDeg, model));
+  EXPECT_LT((model - r.laser[sim::kMiddle].point_cam).norm(), 0.0025);
+}
+
+TEST(DigitsKinematics, IkReturnsTheAnglesOfModelObservations) {
+  // Property: observations generated by the model at (a, b, abd) give back (a, b, abd).
+  const sim::DigitsSensorOptions o = NoiseFree();
+  const DigitsCalibration cal = ExactCalibration(o);
+  const auto models = BuildFingerModels(cal);
+  Intrinsics pinhole = cal.intrinsics;
+  pinhole.distortion = Distortion();
+  IkOptions ik;
+  ik.lambda_coupling = 0;  // exact observations: no prior needed
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f)
+    for (const auto& ab : {std::array<double, 3>{20, 40, 3}, std::array<double, 3>{50, 30, -4},
+                           std::array<double, 3>{35, 70, 0}}) {
+      const double a = ab[0] * kDeg, b = ab[1] * kDeg, abd = ab[2] * kDeg;
+      Eigen::Vector3f lp;
+      if (!models[f].LaserAt(a, b, lp)) continue;
+      const Eigen::Vector3d las = ApplyAbduction(models[f], lp.cast<double>(), abd);
+      const Eigen::Vector3d tip = ApplyAbduction(models[f], models[f].TipAt(a, b).cast<double>(), abd);
+      const Eigen::Vector2d px(pinhole.fx * tip.x() / tip.z() + pinhole.cx, pinhole.fy * tip.y() / tip.z() + pinhole.cy);
+      // The fingertip candidates include a distractor (another digit's peak) far away.
+      const std::vector<Eigen::Vector3d> tips = {Eigen::Vector3d(px.x() + 80, px.y() + 40, tip.norm()),
+                                                 Eigen::Vector3d(px.x(), px.y(), tip.norm())};
+      const DigitAngleEstimate e = SolveIk(models[f], pinhole, &las, tips, nullptr, ik);
+      EXPECT_NEAR(e.a / kDeg, ab[0], 1.5) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
+      EXPECT_NEAR(e.b / kDeg, ab[1], 1.5) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
+      EXPECT_NEAR(e.abd / kDeg, ab[2], 1.5) << sim::FingerName(f);
+    }
+}
+
+TEST(DigitsKinematics, FkReturnsTheAnglesOfNaturalFlex) {
+  // FK on a noise-free render of a naturally flexing finger (MCP = 0.54 PIP, DIP = 0.84 PIP).
+  const sim::DigitsSensorOptions o = NoiseFree();
+  const DigitsCalibration cal = ExactCalibration(o);
+  Rig rig(o);
+  DigitsPipeline pipeline(cal, DigitsOptions());
+  for (double pip : {25.0, 45.0, 60.0}) {
+    sim::HandPose pose;
+    for (int f = sim::kIndex; f <= sim::kPinky; ++f)
+      pose.angles[f] = DigitAngles(f, kMcpPerPip * pip * kDeg, pip * kDeg, 0);
+    rig.Render(pose);
+    pipeline.Reset();
+    const DigitsResult& r = pipeline.Process(rig.frames);
+    for (int f = sim::kIndex; f <= sim::kPinky; ++f) {
+      ASSERT_TRUE(r.laser[f].valid) << sim::FingerName(f) << " pip " << pip;
+      EXPECT_NEAR(r.fk_pose.angles[f][2] / kDeg, pip, 5.0) << sim::FingerName(f);
+      EXPECT_NEAR(r.ik_pose.angles[f][2] / kDeg, pip, 6.0) << sim::FingerName(f);
+    }
+  }
+}
+
+TEST(DigitsPipelineTest, NoiseFreeRendersOfNamedPosturesAreRecovered) {
+  const sim::DigitsSensorOptions o = NoiseFree();
+  const DigitsCalibration cal = ExactCalibration(o);
+  Rig rig(o);
+  DigitsPipeline pipeline(cal, DigitsOptions());
+  // Regression bounds at what the pipeline achieves today (docs/digits.md: the 5 deg
+  // target is not met on the fully curled postures, where the laser saturates near the knuckle).
+  double sum = 0;
+  int n = 0, correct = 0;
+  for (const auto& name : GestureNames()) {
+    rig.Render(sim::NamedPosture(name));
+    pipeline.Reset();
+    const DigitsResult& r = pipeline.Process(rig.frames);
+    for (int f = sim::kIndex; f <= sim::kPinky; ++f) {
+      sum += std::abs(r.ik_pose.angles[f][2] - rig.pose.angles[f][2]) / kDeg;
+      ++n;
+    }
+    correct += r.gesture == name;
+  }
+  EXPECT_LT(sum / n, 20.0);
+  EXPECT_GE(correct, 4);
+}
+
+TEST(DigitsPipelineTest, RejectsFramesOfTheWrongSize) {
+  const sim::DigitsSensorOptions o = NoiseFree();
+  DigitsPipeline pipeline(ExactCalibration(o), DigitsOptions());
+  sim::DigitsFrames f;
+  f.ambient = f.laser = f.led = Image<uint8_t>(320, 240, 0);
+  EXPECT_THROW(pipeline.Process(f), ff::Error);
+}
+
+TEST(DigitsGestures, TemplatesClassifyThemselvesAndPinchIsContinuous) {
+  for (const auto& name : GestureNames()) EXPECT_EQ(ClassifyGesture(sim::NamedPosture(name)), name);
+  const sim::HandShape shape;
+  GestureOptions g;
+  const double open = PinchAmount(sim::ForwardKinematics(shape, sim::NamedPosture("open_palm")), g);
+  const double pinch = PinchAmount(sim::ForwardKinematics(shape, sim::NamedPosture("pinching")), g);
+  EXPECT_LT(open, 0.2);
+  EXPECT_GT(pinch, open);
+}
+
+TEST(DigitsOptionsTest, NonsenseIsRejected) {
+  DigitsOptions o;
+  o.laser.threshold_dn = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.ik.lambda_led = o.ik.lambda_las = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  DigitsEvalOptions e;
+  EXPECT_THROW(e.Check(), ff::Error);  // no --out
+  e.out_dir = "/tmp/x";
+  e.rate_hz = -1;
+  EXPECT_THROW(e.Check(), ff::Error);
+}
+
+}  // namespace
+}  // namespace ff::digits

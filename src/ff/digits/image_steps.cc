@@ -1,0 +1,654 @@
+#include "ff/digits/image_steps.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <opencv2/imgproc.hpp>
+
+#include "ff/core/error.h"
+#include "ff/core/image_cv.h"
+
+namespace ff::digits {
+namespace {
+
+// Full-resolution pixel centre of downsampled pixel i.
+inline double FullFromSmall(double i, int factor) { return (i + 0.5) * factor - 0.5; }
+inline float SmallFromFull(double x, int factor) { return static_cast<float>((x + 0.5) / factor - 0.5); }
+
+// Projects a camera-frame point into the distorted image, full resolution.
+Eigen::Vector2d ProjectDistorted(const Intrinsics& K, const Eigen::Vector3d& p) {
+  const Eigen::Vector2d d = K.Distort(Eigen::Vector2d(p.x() / p.z(), p.y() / p.z()));
+  return {K.fx * d.x() + K.cx, K.fy * d.y() + K.cy};
+}
+
+}  // namespace
+
+void SegmentationOptions::Check() const {
+  FF_CHECK(factor >= 1 && factor <= 16, "segmentation: factor must be in [1, 16], got ", factor);
+  FF_CHECK(hand_threshold_dn > 0, "segmentation: hand_threshold_dn must be > 0");
+  FF_CHECK(min_valley_depth_px >= 0 && valley_match_px > 0, "segmentation: bad valley settings");
+  FF_CHECK(seam_window_px >= 1 && seam_bend_cost >= 0, "segmentation: bad seam settings");
+}
+
+void LaserOptions::Check() const {
+  FF_CHECK(threshold_dn >= 1 && threshold_dn <= 255, "laser: threshold_dn must be in [1, 255], got ", threshold_dn);
+  FF_CHECK(min_pixels >= 1 && max_pixels >= min_pixels, "laser: need 1 <= min_pixels <= max_pixels");
+  FF_CHECK(max_height_px >= 1 && max_range_m > 0, "laser: bad blob shape / range limits");
+}
+
+void FingertipOptions::Check() const {
+  FF_CHECK(fingertip_radius_m > 0, "fingertips: fingertip_radius_m must be > 0");
+  FF_CHECK(min_radius_px >= 1 && max_radius_px >= min_radius_px && max_radius_px <= 16,
+           "fingertips: need 1 <= min_radius_px <= max_radius_px <= 16");
+  FF_CHECK(min_facing >= 0 && min_facing < 1 && max_score > 0, "fingertips: bad min_facing / max_score");
+}
+
+void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
+                     Image<uint8_t>& laser_out, Image<uint8_t>& led_out) {
+  FF_CHECK(!ambient.empty() && ambient.width() == laser.width() && ambient.height() == laser.height() &&
+               ambient.width() == led.width() && ambient.height() == led.height(),
+           "digits: the three frames of a cycle must have the same non-empty size, got ", ambient.width(), "x",
+           ambient.height(), ", ", laser.width(), "x", laser.height(), ", ", led.width(), "x", led.height());
+  laser_out.resize(ambient.width(), ambient.height());
+  led_out.resize(ambient.width(), ambient.height());
+  const std::size_t n = ambient.size();
+  const uint8_t* a = ambient.data();
+  const uint8_t* l = laser.data();
+  const uint8_t* e = led.data();
+  uint8_t* lo = laser_out.data();
+  uint8_t* eo = led_out.data();
+  for (std::size_t i = 0; i < n; ++i) {
+    lo[i] = l[i] > a[i] ? static_cast<uint8_t>(l[i] - a[i]) : 0;
+    eo[i] = e[i] > a[i] ? static_cast<uint8_t>(e[i] - a[i]) : 0;
+  }
+}
+
+void DownsampleLed(const Image<uint8_t>& led, int factor, Image<float>& out) {
+  FF_CHECK(factor >= 1 && led.width() % factor == 0 && led.height() % factor == 0,
+           "digits: image ", led.width(), "x", led.height(), " not divisible by the downsampling factor ", factor);
+  const int w = led.width() / factor, h = led.height() / factor;
+  out.resize(w, h);
+  const float inv = 1.f / static_cast<float>(factor * factor);
+  std::vector<uint16_t> acc(static_cast<std::size_t>(w));
+  for (int y = 0; y < h; ++y) {
+    std::fill(acc.begin(), acc.end(), 0);
+    for (int dy = 0; dy < factor; ++dy) {
+      const uint8_t* r = led.row(y * factor + dy);
+      for (int x = 0; x < w; ++x)
+        for (int dx = 0; dx < factor; ++dx) acc[x] = static_cast<uint16_t>(acc[x] + r[x * factor + dx]);
+    }
+    float* o = out.row(y);
+    for (int x = 0; x < w; ++x) o[x] = acc[x] * inv;
+  }
+}
+
+std::vector<Valley> FindValleys(const Image<float>& led_small, const SegmentationOptions& options,
+                                Image<uint8_t>& mask) {
+  const int w = led_small.width(), h = led_small.height();
+  mask.resize(w, h);
+  for (int y = 0; y < h; ++y) {
+    const float* r = led_small.row(y);
+    uint8_t* m = mask.row(y);
+    for (int x = 0; x < w; ++x) m[x] = r[x] > options.hand_threshold_dn ? 255 : 0;
+  }
+  std::vector<Valley> valleys;
+  cv::Mat m = ToMat(mask).clone();
+  std::vector<std::vector<cv::Point>> contours;
+  cv::findContours(m, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
+  if (contours.empty()) return valleys;
+  const auto largest = std::max_element(contours.begin(), contours.end(), [](const auto& a, const auto& b) {
+    return cv::contourArea(a) < cv::contourArea(b);
+  });
+  const std::vector<cv::Point>& c = *largest;
+  if (c.size() < 8) return valleys;
+  std::vector<int> hull;
+  cv::convexHull(c, hull, false, false);
+  if (hull.size() < 3) return valleys;
+  // convexityDefects needs the hull indices monotonic along the contour.
+  std::sort(hull.begin(), hull.end());
+  std::vector<cv::Vec4i> defects;
+  try {
+    cv::convexityDefects(c, hull, defects);
+  } catch (const cv::Exception&) {
+    return valleys;  // self-intersecting contour: no valleys this frame
+  }
+  // A hull edge can span several valleys (a short finger between two long ones lies below the
+  // hull): walk the contour under each edge and keep every local maximum of the depth below the
+  // edge that is separated from its neighbours by a rise of at least `drop` (a fingertip).
+  const int nc = static_cast<int>(c.size());
+  const double drop = std::max(options.min_valley_depth_px, 1.0);
+  std::vector<double> dep;
+  std::vector<int> maxima, minima;
+  for (const cv::Vec4i& d : defects) {
+    if (d[3] / 256.0 < options.min_valley_depth_px) continue;
+    const Eigen::Vector2d a(c[d[0]].x, c[d[0]].y), b(c[d[1]].x, c[d[1]].y);
+    const Eigen::Vector2d ab = b - a;
+    const double len = ab.norm();
+    if (len < 1e-6) continue;
+    const int span = (d[1] - d[0] + nc) % nc;
+    auto at = [&](int i) { return c[(d[0] + i) % nc]; };
+    dep.resize(span + 1);
+    for (int i = 0; i <= span; ++i) {
+      const cv::Point p = at(i);
+      dep[i] = std::abs(ab.x() * (p.y - a.y()) - ab.y() * (p.x - a.x())) / len;
+    }
+    // Hysteresis peak picking: alternate maxima and minima that differ by at least `drop`.
+    maxima.clear();
+    minima.clear();
+    bool rising = true;
+    double cur = dep[0];
+    int arg = 0;
+    for (int i = 1; i <= span; ++i) {
+      if (rising) {
+        if (dep[i] > cur) {
+          cur = dep[i];
+          arg = i;
+        } else if (dep[i] < cur - drop) {
+          maxima.push_back(arg);
+          rising = false;
+          cur = dep[i];
+          arg = i;
+        }
+      } else {
+        if (dep[i] < cur) {
+          cur = dep[i];
+          arg = i;
+        } else if (dep[i] > cur + drop) {
+          minima.push_back(arg);
+          rising = true;
+          cur = dep[i];
+          arg = i;
+        }
+      }
+    }
+    if (rising && cur >= options.min_valley_depth_px) maxima.push_back(arg);
+    for (std::size_t mi = 0; mi < maxima.size(); ++mi) {
+      const int k = maxima[mi];
+      if (dep[k] < options.min_valley_depth_px) continue;
+      const cv::Point f = at(k);
+      if (f.y >= h - 2 || f.x <= 1 || f.x >= w - 2) continue;  // frame borders are not valleys
+      // A valley between two digits opens toward the fingertips: the contour rises on both sides.
+      const int lo = mi == 0 ? 0 : minima[mi - 1], hi = mi < minima.size() ? minima[mi] : span;
+      int min_before = f.y, min_after = f.y;
+      for (int i = lo; i <= k; ++i) min_before = std::min(min_before, at(i).y);
+      for (int i = k; i <= hi; ++i) min_after = std::min(min_after, at(i).y);
+      if (min_before > f.y - drop || min_after > f.y - drop) continue;
+      valleys.push_back({Eigen::Vector2i(f.x, f.y), dep[k]});
+    }
+  }
+  return valleys;
+}
+
+SeamPrior PredictSeams(const std::array<FingerModel, kNumDigits>& models, const Intrinsics& K, int factor) {
+  // Each digit at rest as an image segment from its pivot to its fingertip.
+  std::array<Eigen::Vector2d, kNumDigits> base, tip;
+  for (int f = 0; f < kNumDigits; ++f) {
+    const FingerModel& m = models[f];
+    const double b = f == sim::kThumb ? kThumbFkAbductionRad : 0.0;
+    base[f] = ProjectDistorted(K, m.pivot);
+    tip[f] = ProjectDistorted(K, m.TipAt(0, b).cast<double>());
+  }
+  std::array<int, kNumDigits> order;
+  for (int f = 0; f < kNumDigits; ++f) order[f] = f;
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    return base[a].x() + tip[a].x() < base[b].x() + tip[b].x();
+  });
+  SeamPrior prior;
+  prior.region_digit = order;
+  for (int s = 0; s < kNumSeams; ++s) {
+    const int l = order[s], r = order[s + 1];
+    const Eigen::Vector2d p0 = 0.5 * (base[l] + base[r]), p1 = 0.5 * (tip[l] + tip[r]);
+    const double x0 = SmallFromFull(p0.x(), factor), y0 = SmallFromFull(p0.y(), factor);
+    const double x1 = SmallFromFull(p1.x(), factor), y1 = SmallFromFull(p1.y(), factor);
+    const double slope = std::abs(y1 - y0) > 1e-3 ? (x1 - x0) / (y1 - y0) : 0.0;
+    prior.line[s] = Eigen::Vector3d(x0, y0, std::clamp(slope, -2.0, 2.0));
+  }
+  return prior;
+}
+
+void CarveSeams(const Image<float>& img, const std::vector<Valley>& valleys, const SeamPrior& prior,
+                const SegmentationOptions& options, Image<float>& sobel, Seams& seams) {
+  const int w = img.width(), h = img.height();
+  // 1-D horizontal Sobel: [-1 0 1] across, smoothed [1 2 1] down.
+  sobel.resize(w, h);
+  double mean = 0;
+  for (int y = 0; y < h; ++y) {
+    const float* a = img.row(std::max(y - 1, 0));
+    const float* b = img.row(y);
+    const float* c = img.row(std::min(y + 1, h - 1));
+    float* o = sobel.row(y);
+    o[0] = o[w - 1] = 0;
+    for (int x = 1; x < w - 1; ++x) {
+      o[x] = std::abs((a[x + 1] - a[x - 1]) + 2 * (b[x + 1] - b[x - 1]) + (c[x + 1] - c[x - 1]));
+      mean += o[x];
+    }
+  }
+  mean = std::max(mean / (static_cast<double>(w) * h), 1e-3);
+  const float inv_mean = static_cast<float>(1.0 / mean);
+  // Match valleys to the predicted gaps (greedy by distance, one valley per gap).
+  std::array<int, kNumSeams> match;
+  match.fill(-1);
+  struct Pair {
+    double dist;
+    int seam, valley;
+  };
+  std::vector<Pair> pairs;
+  for (int s = 0; s < kNumSeams; ++s)
+    for (int v = 0; v < static_cast<int>(valleys.size()); ++v) {
+      const Eigen::Vector3d& L = prior.line[s];
+      const double xp = L.x() + L.z() * (valleys[v].point.y() - L.y());
+      const double d = std::abs(valleys[v].point.x() - xp);
+      if (d < options.valley_match_px) pairs.push_back({d, s, v});
+    }
+  std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.dist < b.dist; });
+  std::vector<bool> used(valleys.size(), false);
+  for (const Pair& p : pairs)
+    if (match[p.seam] < 0 && !used[p.valley]) {
+      match[p.seam] = p.valley;
+      used[p.valley] = true;
+    }
+  seams.rows = h;
+  seams.x.assign(static_cast<std::size_t>(kNumSeams) * h, 0.f);
+  const int W = options.seam_window_px, K = 2 * W + 1;
+  std::vector<float> cost(static_cast<std::size_t>(h) * K), acc(static_cast<std::size_t>(h) * K);
+  std::vector<int8_t> from(static_cast<std::size_t>(h) * K);
+  std::vector<int> center(h);
+  const float inf = std::numeric_limits<float>::infinity();
+  for (int s = 0; s < kNumSeams; ++s) {
+    const Eigen::Vector3d& L = prior.line[s];
+    int ys;
+    double xs;
+    if (match[s] >= 0) {
+      ys = valleys[match[s]].point.y();
+      xs = valleys[match[s]].point.x();
+    } else {
+      ys = std::clamp(static_cast<int>(std::lround(L.y())), 0, h - 1);
+      xs = L.x();
+    }
+    seams.from_valley[s] = match[s] >= 0;
+    for (int y = 0; y < h; ++y) center[y] = static_cast<int>(std::lround(xs + L.z() * (y - ys)));
+    for (int y = 0; y < h; ++y)
+      for (int k = 0; k < K; ++k) {
+        const int x = center[y] + k - W;
+        const float dev = static_cast<float>(k - W) / static_cast<float>(W);
+        cost[y * K + k] = (x < 1 || x >= w - 1) ? 1e6f : -sobel(x, y) * inv_mean + 0.5f * dev * dev;
+      }
+    // DP away from the start row in both directions: each step moves at most one column.
+    for (int dir : {1, -1}) {
+      const int y_end = dir > 0 ? h - 1 : 0;
+      for (int k = 0; k < K; ++k) acc[ys * K + k] = k == W ? 0.f : inf;
+      for (int y = ys + dir; dir > 0 ? y <= y_end : y >= y_end; y += dir) {
+        const int yp = y - dir;
+        for (int k = 0; k < K; ++k) {
+          const int x = center[y] + k - W;
+          float best = inf;
+          int8_t arg = 0;
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int kp = x + dx - (center[yp] - W);  // previous column x + dx
+            if (kp < 0 || kp >= K) continue;
+            const float v = acc[yp * K + kp] + (dx != 0 ? options.seam_bend_cost : 0.f);
+            if (v < best) {
+              best = v;
+              arg = static_cast<int8_t>(dx);
+            }
+          }
+          acc[y * K + k] = best + cost[y * K + k];
+          from[y * K + k] = arg;
+        }
+      }
+      // Backtrack from the cheapest end.
+      int k = W;
+      if (ys != y_end) {
+        float best = inf;
+        for (int kk = 0; kk < K; ++kk)
+          if (acc[y_end * K + kk] < best) {
+            best = acc[y_end * K + kk];
+            k = kk;
+          }
+      }
+      for (int y = y_end; dir > 0 ? y >= ys : y <= ys; y -= dir) {
+        const int x = center[y] + k - W;
+        seams.x[static_cast<std::size_t>(s) * h + y] = static_cast<float>(x);
+        if (y == ys) break;
+        const int xp = x + from[y * K + k];
+        k = std::clamp(xp - (center[y - dir] - W), 0, K - 1);
+      }
+    }
+  }
+  // Keep the seams ordered left to right.
+  for (int s = 1; s < kNumSeams; ++s)
+    for (int y = 0; y < h; ++y) {
+      float& x = seams.x[static_cast<std::size_t>(s) * h + y];
+      x = std::max(x, seams.x[static_cast<std::size_t>(s - 1) * h + y] + 0.5f);
+    }
+}
+
+Eigen::Vector2d UndistortPixel(const Intrinsics& K, const Eigen::Vector2d& px) {
+  const Eigen::Vector2d xy = K.Undistort(Eigen::Vector2d((px.x() - K.cx) / K.fx, (px.y() - K.cy) / K.fy));
+  return {K.fx * xy.x() + K.cx, K.fy * xy.y() + K.cy};
+}
+
+void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const SeamPrior& prior, int factor,
+                       const Intrinsics& K, const Plane& plane, const Eigen::Vector3d& laser_origin,
+                       const std::array<FingerModel, kNumDigits>* models, const LaserOptions& options,
+                       LaserScratch& sc, std::array<LaserPoint, kNumDigits>& out) {
+  for (auto& p : out) p = LaserPoint();
+  const int w = laser.width(), h = laser.height();
+  if (models != nullptr && (sc.rays.width() != w || sc.rays.height() != h || sc.rays_fx != K.fx)) {
+    sc.rays.resize(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        sc.rays(x, y) = K.Undistort(Eigen::Vector2d((x - K.cx) / K.fx, (y - K.cy) / K.fy)).cast<float>();
+    sc.rays_fx = K.fx;
+  }
+  const Eigen::Vector3f nf = plane.normal.cast<float>();
+  const float df = static_cast<float>(plane.d);
+  // Digit of a laser pixel from its 3D point on the laser plane: the nearest finger principal
+  // plane within reach, else "thumb" (checked per blob against the thumb's laser locus).
+  std::array<Eigen::Vector3f, kNumDigits> lat_n, lat_p;
+  if (models != nullptr)
+    for (int d = 0; d < kNumDigits; ++d) {
+      lat_n[d] = (*models)[d].lateral_normal.cast<float>();
+      lat_p[d] = (*models)[d].pivot.cast<float>();
+    }
+  const float max_lat = static_cast<float>(options.max_digit_distance_m);
+  auto pixel_digit = [&](int x, int y) {
+    const Eigen::Vector2f r = sc.rays(x, y);
+    const Eigen::Vector3f ray(r.x(), r.y(), 1.f);
+    const float den = nf.dot(ray);
+    if (std::abs(den) < 1e-9f) return static_cast<int>(sim::kThumb);
+    const Eigen::Vector3f p = (-df / den) * ray;
+    int best = sim::kThumb;
+    float best_d = max_lat;
+    for (int d = sim::kIndex; d < kNumDigits; ++d) {
+      const float dist = std::abs(lat_n[d].dot(p - lat_p[d]));
+      if (dist < best_d) {
+        best_d = dist;
+        best = d;
+      }
+    }
+    return best;
+  };
+  const int T = options.threshold_dn;
+  // Row runs of the binarised image, 8-connected to the previous row's runs (union-find).
+  sc.runs.clear();
+  sc.parent.clear();
+  auto find = [&](int i) {
+    while (sc.parent[i] != i) i = sc.parent[i] = sc.parent[sc.parent[i]];
+    return i;
+  };
+  std::size_t prev_begin = 0, prev_end = 0;
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* r = laser.row(y);
+    const std::size_t row_begin = sc.runs.size();
+    std::size_t p = prev_begin;
+    for (int x = 0; x < w; ++x) {
+      if (r[x] < T) continue;
+      const int x0 = x;
+      while (x < w && r[x] >= T) ++x;
+      const int label = static_cast<int>(sc.runs.size());
+      sc.runs.push_back({y, x0, x - 1, label});
+      sc.parent.push_back(label);
+      while (p < prev_end && sc.runs[p].x1 < x0 - 1) ++p;
+      for (std::size_t q = p; q < prev_end && sc.runs[q].x0 <= x; ++q) {
+        const int a = find(label), b = find(sc.runs[q].label);
+        if (a != b) sc.parent[std::max(a, b)] = std::min(a, b);
+      }
+    }
+    prev_begin = row_begin;
+    prev_end = sc.runs.size();
+  }
+  if (sc.runs.empty()) return;
+  // Blobs per (component, region): merged components are split at the seams.
+  const std::size_t n_blobs = sc.runs.size() * kNumDigits;
+  if (sc.blobs.size() < n_blobs) sc.blobs.resize(n_blobs);
+  std::vector<int> touched;
+  touched.reserve(64);
+  for (const auto& run : sc.runs) {
+    const int label = find(run.label);
+    const int row_small = std::clamp(static_cast<int>((run.y + 0.5) / factor), 0, seams.rows - 1);
+    const uint8_t* r = laser.row(run.y);
+    for (int x = run.x0; x <= run.x1; ++x) {
+      const int region =
+          models != nullptr ? pixel_digit(x, run.y) : seams.Region(SmallFromFull(x, factor), row_small);
+      const int key = label * kNumDigits + region;
+      LaserScratch::Blob& b = sc.blobs[key];
+      if (b.count == 0) {
+        touched.push_back(key);
+        b = LaserScratch::Blob();
+        b.y_min = b.y_max = run.y;
+        b.x_min = b.x_max = x;
+      }
+      const double wgt = r[x] - T + 1;
+      b.sw += wgt;
+      b.sx += wgt * x;
+      b.sy += wgt * run.y;
+      ++b.count;
+      b.y_min = std::min(b.y_min, run.y);
+      b.y_max = std::max(b.y_max, run.y);
+      b.x_min = std::min(b.x_min, x);
+      b.x_max = std::max(b.x_max, x);
+    }
+  }
+  std::array<double, kNumDigits> best_dist;
+  best_dist.fill(std::numeric_limits<double>::infinity());
+  for (int key : touched) {
+    LaserScratch::Blob& b = sc.blobs[key];
+    const int region = key % kNumDigits;
+    const int count = b.count;
+    b.count = 0;  // reset for the next frame
+    if (count < options.min_pixels || count > options.max_pixels) continue;
+    const int height = b.y_max - b.y_min + 1, width = b.x_max - b.x_min + 1;
+    if (height > options.max_height_px || width < 2) continue;
+    const Eigen::Vector2d c(b.sx / b.sw, b.sy / b.sw);
+    // Rectify the centroid, then intersect its ray with the laser plane (Fig. 7.6B).
+    const Eigen::Vector2d u = UndistortPixel(K, c);
+    const Eigen::Vector3d ray((u.x() - K.cx) / K.fx, (u.y() - K.cy) / K.fy, 1.0);
+    const double den = plane.normal.dot(ray);
+    if (std::abs(den) < 1e-9) continue;
+    const double t = -plane.d / den;
+    if (t <= 0) continue;
+    const Eigen::Vector3d p = t * ray;
+    if (p.norm() > options.max_range_m) continue;
+    // Eq. 7.3 keeps the intersection nearest the laser along the fan.
+    const double dist = (p - laser_origin).norm();
+    int digit = models != nullptr ? region : prior.region_digit[region];
+    if (models != nullptr) {
+      // The pixels split merged components; the blob's 3D point decides its digit: the one
+      // whose reachable laser locus it fits best (the thumb crosses the fingers' planes).
+      double best_cost = 2 * options.max_digit_distance_m;
+      digit = -1;
+      for (int dd = 0; dd < kNumDigits; ++dd) {
+        const double cost = DigitFitCost((*models)[dd], p);
+        if (cost < best_cost) {
+          best_cost = cost;
+          digit = dd;
+        }
+      }
+      if (digit < 0) continue;  // on no digit the calibration knows (palm, background)
+    }
+    if (dist < best_dist[digit]) {
+      best_dist[digit] = dist;
+      out[digit].valid = true;
+      out[digit].centroid_px = c;
+      out[digit].point_cam = p;
+      out[digit].pixels = count;
+    }
+  }
+}
+
+void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask, const Seams& seams,
+                      const SeamPrior& prior, int factor, const Intrinsics& K, double led_k,
+                      const FingertipOptions& options, FingertipScratch& sc, std::vector<Fingertip>& out) {
+  out.clear();
+  const int w = led_small.width(), h = led_small.height();
+  // Unit rays of the downsampled grid (distorted pixel centres), computed once per size.
+  if (sc.rays_for_width != w || sc.rays.height() != h) {
+    sc.rays.resize(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const Eigen::Vector2d xy = K.Undistort(Eigen::Vector2d((FullFromSmall(x, factor) - K.cx) / K.fx,
+                                                               (FullFromSmall(y, factor) - K.cy) / K.fy));
+        sc.rays(x, y) = Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), 1.f).normalized();
+      }
+    sc.rays_for_width = w;
+  }
+  // Depth from the inverse-square law with the radial correction of the LED beam (7.6):
+  // I = k cos(theta) / D^2 on the optical axis' cone  ->  D = sqrt(k cos(theta) / I).
+  sc.depth.resize(w, h);
+  for (int y = 0; y < h; ++y) {
+    const float* I = led_small.row(y);
+    const uint8_t* m = mask.row(y);
+    float* D = sc.depth.row(y);
+    const Eigen::Vector3f* r = sc.rays.row(y);
+    for (int x = 0; x < w; ++x)
+      D[x] = m[x] ? std::sqrt(static_cast<float>(led_k) * r[x].z() / std::max(I[x], 0.5f)) : 0.f;
+  }
+  // Normals from adjacent pixels of the depth map.
+  sc.normal.resize(w, h);
+  const Eigen::Vector3f none = Eigen::Vector3f::Zero();
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      Eigen::Vector3f& n = sc.normal(x, y);
+      n = none;
+      if (x == 0 || y == 0 || x == w - 1 || y == h - 1) continue;
+      const float d = sc.depth(x, y), dl = sc.depth(x - 1, y), dr = sc.depth(x + 1, y);
+      const float du = sc.depth(x, y - 1), dd = sc.depth(x, y + 1);
+      if (d == 0 || dl == 0 || dr == 0 || du == 0 || dd == 0) continue;
+      const Eigen::Vector3f gx = dr * sc.rays(x + 1, y) - dl * sc.rays(x - 1, y);
+      const Eigen::Vector3f gy = dd * sc.rays(x, y + 1) - du * sc.rays(x, y - 1);
+      Eigen::Vector3f c = gx.cross(gy);
+      const float len = c.norm();
+      if (len <= 0) continue;
+      c /= len;
+      if (c.dot(sc.rays(x, y)) > 0) c = -c;  // face the camera
+      n = c;
+    }
+  // Template matching: a hemisphere's normals, radius from the fingertip size at the peak's depth.
+  // Templates: a sphere of apparent radius Rs (any size: only Rs and f matter) rendered through
+  // the same LED-depth and normal steps; the disc covers its inner 3/4 (the silhouette ring has
+  // no normals).
+  const double f_small = K.fx / factor;
+  const float bucket = 0.25f;
+  if (sc.templates_f != f_small) {
+    sc.templates.clear();
+    for (float Rs = static_cast<float>(options.min_radius_px); Rs <= options.max_radius_px + 1e-3f; Rs += bucket) {
+      const int R = std::max(1, static_cast<int>(std::lround(0.75f * Rs)));
+      const int n = 2 * R + 3;  // one extra pixel around for the differences
+      const double t0 = f_small / Rs;  // sphere radius 1 at this distance looks Rs px wide
+      std::vector<Eigen::Vector3d> P(static_cast<std::size_t>(n) * n, Eigen::Vector3d::Zero());
+      std::vector<bool> ok(P.size(), false);
+      for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+          const Eigen::Vector3d u = Eigen::Vector3d((i - R - 1) / f_small, (j - R - 1) / f_small, 1).normalized();
+          const double bb = u.z() * t0, disc = bb * bb - t0 * t0 + 1.0;
+          if (disc <= 0) continue;
+          const double t = bb - std::sqrt(disc);
+          const Eigen::Vector3d p = t * u, nrm = p - Eigen::Vector3d(0, 0, t0);
+          const double c = -nrm.dot(u);
+          if (c <= 1e-3) continue;
+          P[j * n + i] = (t / std::sqrt(c)) * u;
+          ok[j * n + i] = true;
+        }
+      std::vector<Eigen::Vector3f> tmpl(static_cast<std::size_t>(2 * R + 1) * (2 * R + 1), Eigen::Vector3f::Zero());
+      for (int dy = -R; dy <= R; ++dy)
+        for (int dx = -R; dx <= R; ++dx) {
+          if (dx * dx + dy * dy > R * R) continue;
+          const int i = dx + R + 1, j = dy + R + 1;
+          if (!ok[j * n + i - 1] || !ok[j * n + i + 1] || !ok[(j - 1) * n + i] || !ok[(j + 1) * n + i]) continue;
+          Eigen::Vector3d c = (P[j * n + i + 1] - P[j * n + i - 1]).cross(P[(j + 1) * n + i] - P[(j - 1) * n + i]);
+          if (c.norm() <= 0) continue;
+          c.normalize();
+          if (c.dot(P[j * n + i]) > 0) c = -c;
+          tmpl[(dy + R) * (2 * R + 1) + dx + R] = c.cast<float>();
+        }
+      sc.templates.push_back(std::move(tmpl));
+    }
+    sc.templates_f = f_small;
+  }
+  auto score_at = [&](int cx, int cy) -> double {
+    const float d = sc.depth(cx, cy);
+    const float Rs = std::clamp(static_cast<float>(f_small * options.fingertip_radius_m / d),
+                                static_cast<float>(options.min_radius_px), static_cast<float>(options.max_radius_px));
+    const int k = std::clamp(static_cast<int>(std::lround((Rs - options.min_radius_px) / bucket)), 0,
+                             static_cast<int>(sc.templates.size()) - 1);
+    const std::vector<Eigen::Vector3f>& tmpl = sc.templates[k];
+    const float Rk = static_cast<float>(options.min_radius_px) + bucket * static_cast<float>(k);
+    const int R = std::max(1, static_cast<int>(std::lround(0.75f * Rk)));
+    double sum = 0;
+    int count = 0;
+    for (int dy = -R; dy <= R; ++dy)
+      for (int dx = -R; dx <= R; ++dx) {
+        const Eigen::Vector3f& t = tmpl[(dy + R) * (2 * R + 1) + dx + R];
+        if (t.z() == 0) continue;
+        ++count;
+        const int x = cx + dx, y = cy + dy;
+        if (x < 0 || y < 0 || x >= w || y >= h || sc.normal(x, y).z() == 0) {
+          sum += 1.0;
+          continue;
+        }
+        sum += (sc.normal(x, y) - t).squaredNorm();
+      }
+    return count ? sum / count : 4.0;
+  };
+  // Scores at every other pixel facing the camera, then peaks by non-maximum suppression,
+  // each refined on the full downsampled grid around it.
+  const float inf = std::numeric_limits<float>::infinity();
+  sc.score.resize(w, h);
+  sc.score.fill(inf);
+  auto facing = [&](int x, int y) {
+    const Eigen::Vector3f& n = sc.normal(x, y);
+    return n.z() != 0 && -n.dot(sc.rays(x, y)) >= options.min_facing;
+  };
+  for (int y = 1; y < h - 1; y += 2)
+    for (int x = 1; x < w - 1; x += 2)
+      if (facing(x, y)) sc.score(x, y) = static_cast<float>(score_at(x, y));
+  struct Peak {
+    float score;
+    int x, y;
+  };
+  std::vector<Peak> peaks;
+  const int S = options.suppression_px;
+  for (int y = 1; y < h - 1; y += 2)
+    for (int x = 1; x < w - 1; x += 2) {
+      const float v = sc.score(x, y);
+      if (!(v <= options.max_score)) continue;
+      bool is_min = true;
+      for (int dy = -S; dy <= S && is_min; ++dy)
+        for (int dx = -S; dx <= S; ++dx) {
+          const int xx = x + dx, yy = y + dy;
+          if ((dx == 0 && dy == 0) || xx < 0 || yy < 0 || xx >= w || yy >= h) continue;
+          const float u = sc.score(xx, yy);
+          if (u < v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) {
+            is_min = false;
+            break;
+          }
+        }
+      if (is_min) peaks.push_back({v, x, y});
+    }
+  std::sort(peaks.begin(), peaks.end(), [](const Peak& a, const Peak& b) { return a.score < b.score; });
+  if (static_cast<int>(peaks.size()) > options.max_candidates) peaks.resize(options.max_candidates);
+  for (Peak& p : peaks) {
+    const int cx = p.x, cy = p.y;
+    for (int y = std::max(1, cy - 1); y <= std::min(h - 2, cy + 1); ++y)
+      for (int x = std::max(1, cx - 1); x <= std::min(w - 2, cx + 1); ++x) {
+        if ((x == cx && y == cy) || !facing(x, y)) continue;
+        const float v = static_cast<float>(score_at(x, y));
+        if (v < p.score) {
+          p.score = v;
+          p.x = x;
+          p.y = y;
+        }
+      }
+    Fingertip t;
+    t.valid = true;
+    t.score = p.score;
+    t.peak_px = Eigen::Vector2d(FullFromSmall(p.x, factor), FullFromSmall(p.y, factor));
+    t.depth_m = sc.depth(p.x, p.y);
+    t.region_digit = prior.region_digit[seams.Region(static_cast<float>(p.x), p.y)];
+    out.push_back(t);
+  }
+}
+
+}  // namespace ff::digits

@@ -1,0 +1,181 @@
+// Digits image processing steps (thesis 7.4 and 7.6), each a free function on small, reused
+// buffers so each can be tested alone on synthetic images:
+//   1. SubtractAmbient: the three-frame cycle (off, laser, LEDs) -> ambient-free laser and LED.
+//   2. DownsampleLed: the LED image at 1/`factor` resolution (finger separation and fingertips
+//      work there; the laser keeps full resolution for sub-pixel centroids).
+//   3. FindValleys: concavities of the traced hand contour (cv::findContours +
+//      cv::convexityDefects) that open toward the fingertips (image up).
+//   4. CarveSeams: per gap between two digits, a vertical seam by dynamic programming along a
+//      1-D Sobel response (seam carving, Avidan and Shamir 2007) through the matched valley or,
+//      where no valley was found, through the gap the calibration predicts.
+//   5. DetectLaserPoints: binarise, connected components over row runs, components split at
+//      the seams, filtered by size and shape, centroid ray intersected with the laser plane.
+//   6. DetectFingertips: depth from inverse-square fall-off with the radial correction
+//      D = sqrt(k / I) / cos(atan(r / f)), normals from that depth map, and fingertip peaks by
+//      template matching (squared distance) against a synthetic fingertip: the normals the same
+//      steps give for a Lambertian sphere of the apparent fingertip size.
+// Rectification (7.4) is done on the features: the laser centroids and fingertip peaks are
+// undistorted with the calibrated intrinsics (identical to rectifying the image for point
+// features, and 1000x cheaper than remapping two full frames).
+//
+// Image coordinates: pixel (0, 0) is the centre of the top-left pixel; digits are indexed in
+// hand.h order (thumb .. pinky); "regions" are the columns between seams, left to right.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ff/core/image.h"
+#include "ff/core/intrinsics.h"
+#include "ff/digits/kinematics.h"
+#include "ff/sim/hand.h"
+
+namespace ff::digits {
+
+constexpr int kNumDigits = sim::kNumFingers;
+constexpr int kNumSeams = kNumDigits - 1;
+
+/// 1. laser_out = max(laser - ambient, 0), led_out = max(led - ambient, 0). Sizes must match.
+void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
+                     Image<uint8_t>& laser_out, Image<uint8_t>& led_out);
+
+/// 2. Box-average by `factor` in x and y (width and height divisible by factor).
+void DownsampleLed(const Image<uint8_t>& led, int factor, Image<float>& out);
+
+struct SegmentationOptions {
+  int factor = 4;                    // LED image downsampling for separation and fingertips
+  float hand_threshold_dn = 5.0f;    // LED brightness above ambient that counts as hand, DN
+  double min_valley_depth_px = 2.0;  // concavity depth of a valley, downsampled pixels
+  double valley_match_px = 14.0;     // a valley serves a predicted gap within this, downsampled px
+  int seam_window_px = 12;           // seams stay within this of their start column, downsampled px
+  float seam_bend_cost = 0.6f;       // DP cost of a diagonal step (relative to the mean edge)
+  void Check() const;
+};
+
+/// A valley: the deepest point of a contour concavity, downsampled pixels.
+struct Valley {
+  Eigen::Vector2i point;
+  double depth_px = 0;
+};
+
+/// 3. The hand mask (led_small > threshold) and its valleys.
+std::vector<Valley> FindValleys(const Image<float>& led_small, const SegmentationOptions& options,
+                                Image<uint8_t>& mask);
+
+/// The gaps between adjacent digit regions the calibration predicts for an open hand: per gap,
+/// a line x = x0 + slope * (y - y0) in downsampled pixels, left to right, and the digit of each
+/// region (left to right).
+struct SeamPrior {
+  std::array<Eigen::Vector3d, kNumSeams> line;  // (x0, y0, slope)
+  std::array<int, kNumDigits> region_digit{};   // region index -> digit (hand.h order)
+};
+SeamPrior PredictSeams(const std::array<FingerModel, kNumDigits>& models, const Intrinsics& intrinsics,
+                       int factor);
+
+/// Seams: x (downsampled, fractional) of each of the 4 seams at each downsampled row.
+struct Seams {
+  int rows = 0;
+  std::vector<float> x;  // [seam * rows + row]
+  std::array<bool, kNumSeams> from_valley{};
+  float at(int seam, int row) const { return x[static_cast<std::size_t>(seam) * rows + row]; }
+  /// Region (0 .. 4, left to right) of a downsampled column x at row.
+  int Region(float x_small, int row) const {
+    int r = 0;
+    for (int s = 0; s < kNumSeams; ++s) r += x_small > at(s, row);
+    return r;
+  }
+};
+
+/// 4. Seam carving through each gap (see the header comment). `sobel` is scratch.
+void CarveSeams(const Image<float>& led_small, const std::vector<Valley>& valleys, const SeamPrior& prior,
+                const SegmentationOptions& options, Image<float>& sobel, Seams& seams);
+
+struct LaserOptions {
+  int threshold_dn = 40;        // binarisation of the ambient-free laser image, DN
+  int min_pixels = 6;           // smallest laser blob on a digit
+  int max_pixels = 4000;        // larger blobs are not a laser line on a finger
+  int max_height_px = 60;       // a blob on a finger is an elongated ellipse, not tall
+  double max_range_m = 0.30;    // triangulated points farther than this are rejected
+  // A laser pixel belongs to the digit whose principal plane (or, thumb, laser locus) is nearest
+  // to its 3D point on the laser plane, if within this, metres.
+  double max_digit_distance_m = 0.012;
+  void Check() const;
+};
+
+/// A triangulated laser point of one digit.
+struct LaserPoint {
+  bool valid = false;
+  Eigen::Vector2d centroid_px = Eigen::Vector2d::Zero();  // distorted image, full resolution
+  Eigen::Vector3d point_cam = Eigen::Vector3d::Zero();    // on the laser plane, camera frame
+  int pixels = 0;
+};
+
+/// Scratch buffers for DetectLaserPoints (reused per frame: no allocation after the first).
+struct LaserScratch {
+  struct Run {
+    int y, x0, x1, label;
+  };
+  std::vector<Run> runs;
+  std::vector<int> parent;
+  struct Blob {
+    double sw = 0, sx = 0, sy = 0;
+    int count = 0, y_min = 0, y_max = 0, x_min = 0, x_max = 0;
+  };
+  std::vector<Blob> blobs;  // [label * kNumDigits + region or digit]
+  Image<Eigen::Vector2f> rays;  // undistorted normalised coordinates per pixel (built once)
+  double rays_fx = 0;
+};
+
+/// 5. One laser point per digit (hand.h order). With `models`, merged components are split
+/// where their pixels' 3D points change digit (the calibrated principal planes); without, at
+/// the seams (regions mapped to digits by `prior`).
+void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const SeamPrior& prior, int factor,
+                       const Intrinsics& intrinsics, const Plane& laser_plane, const Eigen::Vector3d& laser_origin,
+                       const std::array<FingerModel, kNumDigits>* models, const LaserOptions& options,
+                       LaserScratch& scratch, std::array<LaserPoint, kNumDigits>& out);
+
+struct FingertipOptions {
+  double fingertip_radius_m = 0.0075;  // fingertip size of the template (scaled by depth)
+  int min_radius_px = 2, max_radius_px = 7;  // template radius range, downsampled pixels
+  double min_facing = 0.3;           // candidate centres roughly face the camera (n . -ray; the
+                                     // LED-depth normals of a fingertip tilt steeply)
+  double max_score = 0.35;           // mean squared normal difference accepted as a fingertip
+  int max_candidates = 10;           // peaks kept (non-maximum suppressed), best first
+  int suppression_px = 3;            // peaks closer than this (downsampled px) suppress each other
+  void Check() const;
+};
+
+/// A detected fingertip peak (whose digit it is, IK decides: kinematics.h SolveIk).
+struct Fingertip {
+  bool valid = false;
+  int region_digit = -1;  // the digit of the seam region it lies in (for overlays)
+  Eigen::Vector2d peak_px = Eigen::Vector2d::Zero();  // distorted image, full resolution
+  double depth_m = 0;                                 // coarse LED depth at the peak
+  double score = 0;
+};
+
+/// Scratch for DetectFingertips.
+struct FingertipScratch {
+  Image<float> depth;               // D(u), metres (0 outside the hand)
+  Image<Eigen::Vector3f> normal;    // camera frame, facing the camera
+  Image<Eigen::Vector3f> rays;      // unit rays of the downsampled pinhole grid
+  int rays_for_width = 0;
+  Image<float> score;               // template score per pixel (inf: not a candidate)
+  // Fingertip templates per apparent radius (0.25 px buckets): the normals the detector itself
+  // computes for a sphere (LED depth of a Lambertian sphere, then normals), zero = undefined.
+  std::vector<std::vector<Eigen::Vector3f>> templates;
+  double templates_f = 0;
+};
+
+/// 6. Fingertip peaks (best first, at most options.max_candidates) from the downsampled LED image.
+void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask, const Seams& seams,
+                      const SeamPrior& prior, int factor, const Intrinsics& intrinsics, double led_k_dn_m2,
+                      const FingertipOptions& options, FingertipScratch& scratch, std::vector<Fingertip>& out);
+
+/// Undistorts a full-resolution distorted pixel into the pinhole image of the same intrinsics.
+Eigen::Vector2d UndistortPixel(const Intrinsics& intrinsics, const Eigen::Vector2d& px);
+
+}  // namespace ff::digits

@@ -1,0 +1,131 @@
+#include "ff/digits/pipeline.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "ff/core/error.h"
+#include "ff/sim/hand_sequence.h"
+
+namespace ff::digits {
+
+const std::vector<std::string>& GestureNames() {
+  static const std::vector<std::string> names = {"open_palm",   "counting_two", "pointing",
+                                                 "grasp_small", "grasp_large",  "pinching"};
+  return names;
+}
+
+void GestureOptions::Check() const {
+  FF_CHECK(pinch_closed_m >= 0 && pinch_open_m > pinch_closed_m,
+           "gestures: need 0 <= pinch_closed_m < pinch_open_m");
+}
+
+void DigitsOptions::Check() const {
+  segmentation.Check();
+  laser.Check();
+  fingertips.Check();
+  ik.Check();
+  gestures.Check();
+  models.Check();
+}
+
+std::string ClassifyGesture(const sim::HandPose& pose) {
+  static const std::vector<sim::HandPose> templates = [] {
+    std::vector<sim::HandPose> t;
+    for (const auto& n : GestureNames()) t.push_back(sim::NamedPosture(n));
+    return t;
+  }();
+  double best = std::numeric_limits<double>::infinity();
+  std::size_t arg = 0;
+  for (std::size_t k = 0; k < templates.size(); ++k) {
+    double d = 0;
+    for (int f = 0; f < sim::kNumFingers; ++f)
+      for (int a = 0; a < 4; ++a) {
+        if (f != sim::kThumb && a == 1) continue;  // abduction carries no gesture here
+        const double diff = pose.angles[f][a] - templates[k].angles[f][a];
+        // PIP is what the laser measures best; DIP follows it; the thumb is the least certain.
+        const double wgt = f == sim::kThumb ? 0.3 : (a == 2 ? 1.0 : (a == 0 ? 0.5 : 0.25));
+        d += wgt * diff * diff;
+      }
+    if (d < best) {
+      best = d;
+      arg = k;
+    }
+  }
+  return GestureNames()[arg];
+}
+
+double PinchAmount(const sim::HandJoints& joints, const GestureOptions& o) {
+  const auto tips = joints.fingertips();
+  const double d = (tips[sim::kThumb] - tips[sim::kIndex]).norm();
+  return std::clamp((o.pinch_open_m - d) / (o.pinch_open_m - o.pinch_closed_m), 0.0, 1.0);
+}
+
+sim::HandPose PoseFromEstimates(const std::array<DigitAngleEstimate, kNumDigits>& e) {
+  sim::HandPose pose;
+  for (int f = 0; f < kNumDigits; ++f) pose.angles[f] = DigitAngles(f, e[f].a, e[f].b, e[f].abd);
+  sim::ClampToLimits(pose);
+  return pose;
+}
+
+DigitsPipeline::DigitsPipeline(const DigitsCalibration& calibration, const DigitsOptions& options)
+    : calibration_(calibration), options_(options) {
+  options_.Check();
+  calibration_.Check();
+  pinhole_ = calibration_.intrinsics;
+  pinhole_.distortion = Distortion();
+  models_ = BuildFingerModels(calibration_, options_.models);
+  const int f = options_.segmentation.factor;
+  FF_CHECK(calibration_.intrinsics.width % f == 0 && calibration_.intrinsics.height % f == 0,
+           "digits: image size ", calibration_.intrinsics.width, "x", calibration_.intrinsics.height,
+           " not divisible by the segmentation factor ", f);
+  prior_ = PredictSeams(models_, calibration_.intrinsics, f);
+}
+
+const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
+  const Intrinsics& K = calibration_.intrinsics;
+  FF_CHECK(frames.led.width() == K.width && frames.led.height() == K.height, "digits: frame size ",
+           frames.led.width(), "x", frames.led.height(), " differs from the calibrated ", K.width, "x", K.height);
+  DigitsResult& r = result_;
+  // 1. Ambient subtraction.
+  SubtractAmbient(frames.ambient, frames.laser, frames.led, laser_, led_);
+  // 3. Finger separation on the downsampled LED image.
+  const int factor = options_.segmentation.factor;
+  DownsampleLed(led_, factor, led_small_);
+  r.valleys = FindValleys(led_small_, options_.segmentation, mask_);
+  CarveSeams(led_small_, r.valleys, prior_, options_.segmentation, sobel_, r.seams);
+  // 4. Laser line sensing.
+  DetectLaserPoints(laser_, r.seams, prior_, factor, K, calibration_.laser_plane, calibration_.laser_origin_cam,
+                    &models_, options_.laser, laser_scratch_, r.laser);
+  // 6. Fingertips from the LED image.
+  DetectFingertips(led_small_, mask_, r.seams, prior_, factor, K, calibration_.led_k_dn_m2, options_.fingertips,
+                   tip_scratch_, r.tips);
+  r.tips_undistorted.clear();
+  for (const Fingertip& t : r.tips) {
+    const Eigen::Vector2d u = UndistortPixel(K, t.peak_px);
+    r.tips_undistorted.emplace_back(u.x(), u.y(), t.depth_m);
+  }
+  // 5 + 7. FK and IK per digit.
+  for (int d = 0; d < kNumDigits; ++d) {
+    const Eigen::Vector3d* las = r.laser[d].valid ? &r.laser[d].point_cam : nullptr;
+    r.fk[d] = SolveFk(models_[d], las);
+    const bool warm = options_.warm_start && have_previous_;
+    const DigitAngleEstimate prev = r.ik[d];
+    r.ik[d] = SolveIk(models_[d], pinhole_, las, r.tips_undistorted, warm ? &prev : nullptr, options_.ik);
+  }
+  have_previous_ = true;
+  // 8. Pose, skeleton, gestures.
+  r.world_from_forearm = frames.imu_world_from_forearm;
+  r.ik_pose = PoseFromEstimates(r.ik);
+  r.fk_pose = PoseFromEstimates(r.fk);
+  const Rigid3d world_from_hand(frames.imu_world_from_forearm, Eigen::Vector3d::Zero());
+  r.joints = sim::ForwardKinematics(calibration_.shape, r.ik_pose);  // wrist frame
+  r.ik_pose.world_from_hand = world_from_hand;
+  r.fk_pose.world_from_hand = world_from_hand;
+  r.gesture = ClassifyGesture(r.ik_pose);
+  r.ik_pose.posture = r.gesture;
+  r.pinch = PinchAmount(r.joints, options_.gestures);
+  return r;
+}
+
+}  // namespace ff::digits

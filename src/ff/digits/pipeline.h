@@ -1,0 +1,111 @@
+// DigitsPipeline: one illumination cycle of the wrist-worn sensor -> hand pose (thesis 7.4-7.7).
+//
+// Process(frames) runs the numbered steps of section 7.4, each a free function of
+// image_steps.h / kinematics.h:
+//   1. ambient subtraction (three-frame cycle); rectification is applied to the features
+//   2. (calibration is done once, before: calibration.h, BuildFingerModels)
+//   3. finger separation: valleys of the hand contour, seams by dynamic programming
+//   4. laser line sensing: one 3D point per digit
+//   5. forward kinematics from the laser points (7.5)
+//   6. fingertips from the LED image (7.6)
+//   7. inverse kinematics E = lambda_led E_led + lambda_las E_las, warm-started (7.7)
+//   8. the HandPose (26 OpenXR joints in the wrist frame, forearm orientation from the IMU),
+//      the discrete gesture and the continuous pinch.
+// Single-threaded on purpose: the thesis' budget is one core of a wearable. Buffers live in the
+// pipeline and are reused: after the first frame Process does not allocate (except OpenCV's
+// contour tracing).
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "ff/digits/image_steps.h"
+#include "ff/digits/kinematics.h"
+#include "ff/sim/digits_sensor.h"
+#include "ff/sim/hand.h"
+
+namespace ff::digits {
+
+/// The gestures of Fig. 7.13 (and Fig. 7.3C) recognised from joint angles.
+const std::vector<std::string>& GestureNames();  // open_palm, counting_two, pointing,
+                                                 // grasp_small, grasp_large, pinching
+
+struct GestureOptions {
+  // Pinch: 1 when the thumb and index tips touch, 0 beyond this gap, metres.
+  double pinch_open_m = 0.06;
+  double pinch_closed_m = 0.015;
+  void Check() const;
+};
+
+/// Nearest gesture template (the named postures' joint angles) in flexion-angle space.
+std::string ClassifyGesture(const sim::HandPose& pose);
+/// Continuous pinch in [0, 1] from the thumb / index fingertip distance of the posed skeleton.
+double PinchAmount(const sim::HandJoints& joints, const GestureOptions& options);
+
+struct DigitsOptions {
+  SegmentationOptions segmentation;
+  LaserOptions laser;
+  FingertipOptions fingertips;
+  IkOptions ik;
+  GestureOptions gestures;
+  FingerModelOptions models;
+  bool warm_start = true;  // IK refines from the previous frame too
+  void Check() const;
+};
+
+/// Everything one cycle produced.
+struct DigitsResult {
+  sim::HandPose ik_pose;   // angles from IK; world_from_hand = IMU forearm orientation
+  sim::HandPose fk_pose;   // angles from FK (laser only)
+  sim::HandJoints joints;  // the 26 OpenXR joints of ik_pose in the wrist (hand) frame
+  std::array<LaserPoint, kNumDigits> laser;
+  std::vector<Fingertip> tips;         // fingertip peaks, best first
+  std::vector<Eigen::Vector3d> tips_undistorted;  // the same, rectified, + LED distance (IK's E_led)
+  std::array<DigitAngleEstimate, kNumDigits> ik, fk;
+  std::vector<Valley> valleys;
+  Seams seams;
+  std::string gesture;
+  double pinch = 0;
+  Eigen::Quaterniond world_from_forearm = Eigen::Quaterniond::Identity();
+};
+
+class DigitsPipeline {
+ public:
+  /// Builds the per-digit models from the calibration (tens of milliseconds).
+  DigitsPipeline(const DigitsCalibration& calibration, const DigitsOptions& options);
+
+  /// Runs one cycle. Throws ff::Error when the frames do not match the calibrated size.
+  const DigitsResult& Process(const sim::DigitsFrames& frames);
+  /// Forgets the previous frame (no warm start for the next one).
+  void Reset() { have_previous_ = false; }
+
+  const DigitsCalibration& calibration() const { return calibration_; }
+  const std::array<FingerModel, kNumDigits>& models() const { return models_; }
+  const SeamPrior& seam_prior() const { return prior_; }
+  const Image<uint8_t>& laser_image() const { return laser_; }  // ambient-free, last frame
+  const Image<uint8_t>& led_image() const { return led_; }
+  const Image<float>& led_small() const { return led_small_; }
+
+ private:
+  DigitsCalibration calibration_;
+  DigitsOptions options_;
+  Intrinsics pinhole_;  // calibrated intrinsics without distortion (features are rectified)
+  std::array<FingerModel, kNumDigits> models_;
+  SeamPrior prior_;
+  // Reused buffers.
+  Image<uint8_t> laser_, led_, mask_;
+  Image<float> led_small_, sobel_;
+  LaserScratch laser_scratch_;
+  FingertipScratch tip_scratch_;
+  DigitsResult result_;
+  bool have_previous_ = false;
+};
+
+/// The hand pose of per-digit estimates (angles clamped to the joint limits).
+sim::HandPose PoseFromEstimates(const std::array<DigitAngleEstimate, kNumDigits>& estimates);
+
+}  // namespace ff::digits
