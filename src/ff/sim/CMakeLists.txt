@@ -4,6 +4,7 @@ ff_add_library(sim
   SOURCES camera_path.cc depth_camera.cc digits_sensor.cc hand.cc hand_sequence.cc ir_stereo.cc
           kinect_noise.cc raycast.cc scene.cc sequence_writer.cc sim_source.cc
   HEADERS camera_path.h depth_camera.h digits_sensor.h hand.h hand_sequence.h hand_surface.h ir_stereo.h kinect_noise.h
+          random.h
           raycast.h scene.h sequence_writer.h sim_source.h
   DEPS ff::core ff::io ff::sensor
   PRIVATE_DEPS embree)

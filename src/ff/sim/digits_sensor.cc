@@ -9,24 +9,10 @@
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
 #include "ff/sim/hand_surface.h"
+#include "ff/sim/random.h"
 
 namespace ff::sim {
 namespace {
-
-// Counter-based random numbers (splitmix64 of seed, frame, pixel, image), as in kinect_noise.cc.
-inline uint64_t Mix(uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-inline double Uniform(uint64_t key, uint64_t draw) {
-  return (Mix(key ^ Mix(draw)) >> 11) * (1.0 / 9007199254740992.0);
-}
-inline double Gaussian(uint64_t key, uint64_t draw) {
-  const double u1 = std::max(Uniform(key, draw), 1e-300), u2 = Uniform(key, draw + 1);
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
-}
 
 // The four LED positions around the lens (camera frame).
 std::array<Eigen::Vector3f, 4> LedPositions(const DigitsSensorOptions& o) {

@@ -6,6 +6,7 @@
 
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
+#include "ff/sim/random.h"
 
 namespace ff::sim {
 namespace {
@@ -13,21 +14,6 @@ namespace {
 using Eigen::Vector2d;
 using Eigen::Vector3d;
 using Eigen::Vector3f;
-
-// Counter-based random numbers (splitmix64), as in kinect_noise.cc: deterministic per pixel.
-inline uint64_t Mix(uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-inline double Uniform(uint64_t key, uint64_t draw) {
-  return (Mix(key ^ Mix(draw)) >> 11) * (1.0 / 9007199254740992.0);
-}
-inline double Gaussian(uint64_t key) {
-  const double u1 = std::max(Uniform(key, 0), 1e-300), u2 = Uniform(key, 1);
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
-}
 
 void AddQuad(Mesh& m, const Vector3f& a, const Vector3f& b, const Vector3f& c, const Vector3f& d) {
   const int i = static_cast<int>(m.vertices.size());

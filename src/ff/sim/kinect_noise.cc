@@ -6,24 +6,10 @@
 
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
+#include "ff/sim/random.h"
 
 namespace ff::sim {
 namespace {
-
-// Counter-based random numbers: splitmix64 of (seed, frame, pixel, draw).
-inline uint64_t Mix(uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-inline double Uniform(uint64_t key, uint64_t draw) {
-  return (Mix(key ^ Mix(draw)) >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
-}
-inline double Gaussian(uint64_t key, uint64_t draw) {
-  const double u1 = std::max(Uniform(key, draw), 1e-300), u2 = Uniform(key, draw + 1);
-  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
-}
 
 enum Draw : uint64_t { kDrawGrazing = 0, kDrawEdge = 1, kDrawFlying = 2, kDrawNoise = 3,
                        kDrawDropout = 5 };
