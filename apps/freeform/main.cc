@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   ff::cli::AddSimCommand(app);
   ff::cli::AddTouchEvalCommand(app);
   ff::cli::AddDigitsCommand(app);
+  ff::cli::AddRetroDepthCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

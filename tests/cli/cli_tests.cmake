@@ -134,6 +134,19 @@ ff_cli_test(digits_run_missing_input ARGS "digits|run|--input|${S}/nope.json|--o
 ff_cli_test(digits_run_small ARGS "digits|run|--input|builtin|--duration|0.2|--calibration-views|6|--out|${S}/digits_ok"
             RC 0 STDOUT "\"overlays\": 2" REQUIRE ${S})
 
+# retrodepth: nonsense options and an unusable output folder fail with one line, before any
+# rendering, and write nothing
+ff_cli_test(retrodepth_eval_bad_trials ARGS "retrodepth|eval|--trials|0|--out|${S}/rd_trials"
+            STDERR "${E}--trials must be >= 1, got 0" NO_FILE ${S}/rd_trials)
+ff_cli_test(retrodepth_eval_bad_distance ARGS "retrodepth|eval|--hand-distance|5|--out|${S}/rd_dist"
+            STDERR "${E}DepthEvalOptions: hand_distance_m must be in" NO_FILE ${S}/rd_dist)
+ff_cli_test(retrodepth_eval_nan_distance ARGS "retrodepth|eval|--hand-distance|nan|--out|${S}/rd_nan"
+            STDERR "${E}DepthEvalOptions: hand_distance_m must be in" NO_FILE ${S}/rd_nan)
+ff_cli_test(retrodepth_eval_bad_repeats ARGS "retrodepth|eval|--speed-repeats|0|--out|${S}/rd_rep"
+            STDERR "${E}--speed-repeats must be >= 1, got 0" NO_FILE ${S}/rd_rep)
+ff_cli_test(retrodepth_eval_out_is_file ARGS "retrodepth|eval|--trials|1|--out|${S}/traj/gt.txt"
+            STDERR "${E}.*traj/gt.txt: exists and is not a directory" NO_FILE ${S}/traj/gt.txt/summary.json)
+
 # interaction layer (fuse --interact, eval touch): bad input fails with one line and writes
 # nothing; a short interactive run on the simulator succeeds
 ff_cli_test(fuse_interact_bad_ar ARGS "fuse|--input|sim:desk?frames=2|--out|${S}/fi_ar|--interact|--ar|cone:1@0,0,1"

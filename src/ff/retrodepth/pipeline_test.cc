@@ -1,0 +1,77 @@
+// The two-pass pipeline on a rig without distortion (the raw images are already rectified):
+// the sheet's contour lies at its depth, a ball over it gives a dark silhouette whose rim
+// depth is recovered.
+#include "ff/retrodepth/pipeline.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "ff/core/error.h"
+#include "ff/sim/ir_stereo.h"
+#include "ff/sim/raycast.h"
+
+namespace ff::retrodepth {
+namespace {
+
+TEST(RetroDepth, SheetAndBallDepths) {
+  sim::IrStereoOptions o;
+  o.distortion = Distortion{};
+  o.right_rotation_rad.setZero();
+  o.right_principal_shift.setZero();
+  o.right_fx_scale = 1;
+  const sim::IrStereoRig rig(o);
+  // Camera looks along +z; a 30 x 20 cm retro sheet at 0.55 m, a 3 cm ball at 0.40 m.
+  sim::Scene scene;
+  Eigen::Matrix3d sheet_rot = Eigen::Matrix3d::Identity();
+  sim::Material retro;
+  retro.retro_reflective = true;
+  scene.AddPlane(Rigid3d(sheet_rot, Eigen::Vector3d(0.03, 0, 0.55)), 0.3, 0.2, retro, 10);
+  const double D = 0.40, r = 0.03;
+  sim::Material skin;
+  skin.ir_reflectance = 0.6f;
+  scene.AddSphere(Eigen::Vector3d(0.03, 0, D), r, skin, 20);
+  sim::SceneTracer tracer(scene);
+  sim::IrStereoPair pair;
+  rig.Render(tracer, Rigid3d(), 0, pair);
+  RetroDepth retro_depth(rig.left_intrinsics(), o.baseline_m);
+  RetroDepthFrame frame;
+  retro_depth.Process(pair.left, pair.right, frame);
+  ASSERT_EQ(frame.widgets.size(), 1u);
+  ASSERT_EQ(frame.foreground.size(), 1u);
+  const Contour3D& sheet = frame.widgets[0];
+  EXPECT_GT(sheet.matched, 100);
+  for (size_t i = 0; i < sheet.depth_m.size(); ++i) {
+    ASSERT_FALSE(std::isnan(sheet.depth_m[i]));
+    EXPECT_NEAR(sheet.depth_m[i], 0.55, 0.004) << i;
+  }
+  // The sphere's silhouette rim (centre on the camera's view line) lies at depth D - r^2 / D,
+  // up to its small offset from the optical axis.
+  const Contour3D& ball = frame.foreground[0];
+  EXPECT_GT(ball.matched, 40);
+  const double rim = D - r * r / D;
+  double sum = 0;
+  for (size_t i = 0; i < ball.depth_m.size(); ++i) {
+    ASSERT_FALSE(std::isnan(ball.depth_m[i]));
+    EXPECT_NEAR(ball.depth_m[i], rim, 0.003) << i;
+    sum += ball.depth_m[i];
+  }
+  EXPECT_NEAR(sum / ball.depth_m.size(), rim, 0.001);
+  // 3D points lie on the rim circle (radius r sqrt(1 - r^2 / D^2) around the view line).
+  const Eigen::Vector3f p = ball.points[0];
+  EXPECT_NEAR(std::hypot(p.x() - 0.03 * p.z() / D, p.y()), r * std::sqrt(1 - r * r / (D * D)),
+              0.002);
+  Image<uint8_t> wrong(10, 10, 0);
+  EXPECT_THROW(retro_depth.Process(wrong, pair.right, frame), Error);
+}
+
+TEST(RetroDepth, RejectsBadOptions) {
+  RetroDepthOptions o;
+  o.background.invert = true;
+  EXPECT_THROW(o.Check(), Error);
+  o = RetroDepthOptions{};
+  EXPECT_THROW(RetroDepth(Intrinsics(500, 500, 10, 10, 20, 20), 0.0, o), Error);
+}
+
+}  // namespace
+}  // namespace ff::retrodepth

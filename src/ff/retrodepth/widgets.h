@@ -1,0 +1,85 @@
+// Widgets and what touches them (thesis 3.2.5, 3.5): a plane per widget fitted to its 3D
+// contour, the widget's 6-DoF pose, fingertip candidates on foreground contours (points of high
+// curvature, the heuristic of 3.4 that the contour forest complements), and touch / hover /
+// pressure from the fingertip's distance to the widget plane with hysteresis.
+//
+// All points are in the rectified left camera frame (x right, y down, z forward), metres.
+// A fingertip's silhouette tip lies about one fingertip radius above the surface it touches, so
+// heights are measured from `contact_offset_m` above the plane; pressure is how far the
+// fingertip sinks below that rest contact level (the malleable pad dents, 3.2.5).
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ff/input/events.h"
+#include "ff/input/touch_tracker.h"
+#include "ff/retrodepth/pipeline.h"
+
+namespace ff::retrodepth {
+
+struct WidgetPlane {
+  Eigen::Vector3f centroid = Eigen::Vector3f::Zero();
+  Eigen::Vector3f normal = -Eigen::Vector3f::UnitZ();  // unit, toward the cameras (z < 0)
+  float rms_m = 0;  // rms distance of the contour points from the plane
+  int points = 0;   // points used
+  bool valid = false;
+  /// Signed distance of p from the plane, positive on the cameras' side.
+  float Distance(const Eigen::Vector3f& p) const { return normal.dot(p - centroid); }
+};
+
+/// Least-squares plane through the widget contour's valid 3D points (needs min_points).
+WidgetPlane FitWidgetPlane(const Contour3D& widget, int min_points = 20);
+
+/// rect_from_widget: origin at the contour centroid, z = -normal (into the table), x along the
+/// contour's principal axis in the plane (sign: toward +x of the image), y = z cross x.
+Eigen::Matrix4f WidgetPose(const Contour3D& widget, const WidgetPlane& plane);
+
+struct FingertipOptions {
+  int k = 18;                // k-curvature: neighbours k points before and after
+  float max_angle_deg = 65;  // the angle at a tip between the two neighbours, at most
+  int min_separation = 30;   // between two tips along the contour, points
+  void Check() const;
+};
+
+/// Indices of fingertip candidates on a foreground contour: local minima of the k-curvature
+/// angle below max_angle_deg where the contour is convex (the neighbours' midpoint lies inside).
+std::vector<int> FingertipCandidates(const Contour3D& hand, const FingertipOptions& options);
+
+struct TouchOptions {
+  float contact_offset_m =
+      0.009f;                 // silhouette tip above the surface at contact (a fingertip radius)
+  float down_m = 0.004f;      // height below which a touch starts
+  float up_m = 0.008f;        // height above which it ends (hysteresis)
+  float hover_max_m = 0.15f;  // fingertips up to this height hover
+  float hysteresis_match_m = 0.03f;  // a candidate continues a touch within this distance
+  input::TouchTrackerOptions tracker{0.04f, 1, 1, 0.0f};
+  void Check() const;
+};
+
+/// A fingertip over a widget.
+struct FingertipOverWidget {
+  Eigen::Vector3f position;  // fingertip (silhouette tip), rectified left camera frame
+  Eigen::Vector2f pixel;
+  int widget = -1;  // index into the frame's widgets
+};
+
+class TouchDetector {
+ public:
+  explicit TouchDetector(const TouchOptions& options = {});
+  /// One frame: fingertips with the widget each lies over, and the widget planes. Returns the
+  /// touch events (ids from input::TouchTracker); `hovers` receives the hovering fingertips
+  /// (height_m set, state kMove, id 0).
+  const std::vector<input::TouchPoint>& Update(const std::vector<FingertipOverWidget>& tips,
+                                               const std::vector<WidgetPlane>& planes,
+                                               double timestamp,
+                                               std::vector<input::TouchPoint>& hovers);
+
+ private:
+  TouchOptions options_;
+  input::TouchTracker tracker_;
+  std::vector<Eigen::Vector3f> touching_;  // positions touching in the previous frame
+};
+
+}  // namespace ff::retrodepth

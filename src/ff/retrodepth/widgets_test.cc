@@ -1,0 +1,139 @@
+// Widget planes and poses from 3D contours, fingertip candidates on a finger-shaped contour,
+// touch / hover / pressure with hysteresis.
+#include "ff/retrodepth/widgets.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+#include <Eigen/LU>
+
+#include "ff/core/error.h"
+
+namespace ff::retrodepth {
+namespace {
+
+// A closed polygon walked pixel by pixel, with outward normals (counter-clockwise in a y-down
+// image = the region on the left of the direction of travel... computed from the centroid).
+Contour3D Polygon(const std::vector<Eigen::Vector2f>& corners, float step = 1.f) {
+  Contour3D c;
+  for (size_t k = 0; k < corners.size(); ++k) {
+    const Eigen::Vector2f a = corners[k], b = corners[(k + 1) % corners.size()];
+    const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / step)));
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector2f p = a + (b - a) * (static_cast<float>(i) / n);
+      c.contour.pixels.emplace_back(static_cast<int>(std::lround(p.x())),
+                                    static_cast<int>(std::lround(p.y())));
+      c.contour.points.push_back(p);
+      c.contour.crossing.push_back(1);
+    }
+  }
+  const int n = c.contour.size();
+  Eigen::Vector2f centroid(0, 0);
+  for (const auto& p : c.contour.points) centroid += p;
+  centroid /= static_cast<float>(n);
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2f t = c.contour.points[(i + 3) % n] - c.contour.points[(i - 3 + n) % n];
+    Eigen::Vector2f normal(t.y(), -t.x());
+    normal.normalize();
+    if (normal.dot(c.contour.points[i] - centroid) < 0) normal = -normal;
+    c.contour.normals.push_back(normal);
+  }
+  c.contour.centroid = centroid;
+  c.matched = n;
+  return c;
+}
+
+TEST(Widgets, PlaneAndPoseOfATiltedRectangle) {
+  Contour3D w = Polygon({{100, 100}, {300, 100}, {300, 180}, {100, 180}});
+  // Lift the points onto a plane tilted 10 degrees about x, 50 cm away, with 0.3 mm noise.
+  const Eigen::Vector3f n = Eigen::Vector3f(0, std::sin(0.1745f), -std::cos(0.1745f)).normalized();
+  const Eigen::Vector3f p0(0.02f, 0.01f, 0.5f);
+  for (int i = 0; i < w.contour.size(); ++i) {
+    const Eigen::Vector2f q = w.contour.points[i];
+    const float x = (q.x() - 200) * 0.001f, y = (q.y() - 140) * 0.001f;
+    // Solve n . (p - p0) = 0 for z.
+    Eigen::Vector3f p(p0.x() + x, p0.y() + y, 0);
+    p.z() = p0.z() - (n.x() * (p.x() - p0.x()) + n.y() * (p.y() - p0.y())) / n.z();
+    p.z() += 0.0003f * ((i * 7919 % 13) - 6) / 6.f;
+    w.points.push_back(p);
+  }
+  const WidgetPlane plane = FitWidgetPlane(w);
+  ASSERT_TRUE(plane.valid);
+  EXPECT_GT(plane.normal.dot(n), std::cos(0.5f * static_cast<float>(M_PI) / 180));
+  EXPECT_LT(plane.normal.z(), 0);
+  EXPECT_NEAR(plane.Distance(p0), 0, 3e-4);
+  EXPECT_NEAR(plane.Distance(p0 + 0.01f * n), 0.01f, 3e-4);
+  EXPECT_LT(plane.rms_m, 4e-4);
+  const Eigen::Matrix4f T = WidgetPose(w, plane);
+  EXPECT_GT(std::abs(T(0, 0)), 0.99f);  // x along the long side (image x)
+  const Eigen::Matrix3f R = T.block<3, 3>(0, 0);
+  EXPECT_NEAR(R.determinant(), 1.f, 1e-4f);
+  // Too few points: no plane.
+  Contour3D few = Polygon({{0, 0}, {3, 0}, {3, 3}});
+  few.points.assign(few.contour.size(), Eigen::Vector3f::Constant(std::nanf("")));
+  EXPECT_FALSE(FitWidgetPlane(few).valid);
+}
+
+TEST(Widgets, FingertipAtTheTipOfAFingerShape) {
+  // A palm (square) with one finger pointing up (-y): the finger tip is the sharp convex peak;
+  // the palm's corners are 90 degrees and the finger's base is concave.
+  Contour3D hand = Polygon({{100, 300},
+                            {100, 200},
+                            {140, 200},
+                            {150, 100},
+                            {160, 100},
+                            {170, 200},
+                            {200, 200},
+                            {200, 300}});
+  FingertipOptions o;
+  const std::vector<int> tips = FingertipCandidates(hand, o);
+  ASSERT_EQ(tips.size(), 1u);
+  const Eigen::Vector2f tip = hand.contour.points[tips[0]];
+  EXPECT_NEAR(tip.x(), 155, 8);
+  EXPECT_NEAR(tip.y(), 100, 6);
+  o.k = 0;
+  EXPECT_THROW(FingertipCandidates(hand, o), Error);
+}
+
+TEST(Widgets, TouchHoverPressureWithHysteresis) {
+  TouchOptions o;
+  TouchDetector detector(o);
+  WidgetPlane plane;
+  plane.valid = true;
+  plane.centroid = Eigen::Vector3f(0, 0, 0.55f);
+  plane.normal = Eigen::Vector3f(0, 0, -1);
+  std::vector<WidgetPlane> planes = {plane};
+  std::vector<input::TouchPoint> hovers;
+  auto frame = [&](float height, double t) {
+    FingertipOverWidget f{Eigen::Vector3f(0.01f, 0.02f, 0.55f - o.contact_offset_m - height),
+                          Eigen::Vector2f(10, 20), 0};
+    return detector.Update({f}, planes, t, hovers);
+  };
+  auto events = frame(0.05f, 0);  // hovering 5 cm above
+  EXPECT_TRUE(events.empty());
+  ASSERT_EQ(hovers.size(), 1u);
+  EXPECT_NEAR(hovers[0].height_m, 0.05f, 1e-5f);
+  events = frame(0.003f, 1);  // below down_m: touch starts
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].state, input::TouchState::kDown);
+  EXPECT_NEAR(events[0].position.z(), 0.55f, 1e-5f);
+  const int id = events[0].id;
+  events = frame(0.006f, 2);  // between down_m and up_m: still touching (hysteresis)
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].state, input::TouchState::kMove);
+  EXPECT_EQ(events[0].id, id);
+  events = frame(-0.004f, 3);  // pressing 4 mm into the pad
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_NEAR(events[0].pressure, 0.004f, 1e-5f);
+  events = frame(0.010f, 4);  // above up_m: released
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].state, input::TouchState::kUp);
+  events = frame(0.006f, 5);  // 6 mm without a touch before it: not a touch
+  EXPECT_TRUE(events.empty());
+  o.down_m = 0.01f;
+  o.up_m = 0.005f;
+  EXPECT_THROW(TouchDetector{o}, Error);
+}
+
+}  // namespace
+}  // namespace ff::retrodepth
