@@ -199,7 +199,8 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
   if (segment && core.integrated) {
     const bool use_volume = !options_.touch.use_live_foreground && foreground_.active();
     const VertexMap& fgv = use_volume ? foreground_.model_world().vertices : fg_world_;
-    Image<float> fg_z(fgv.width(), fgv.height());
+    Image<float>& fg_z = fg_z_;  // reused: no allocation per frame
+    fg_z.resize(fgv.width(), fgv.height());
     for (int y = 0; y < fgv.height(); ++y)
       for (int x = 0; x < fgv.width(); ++x)
         fg_z(x, y) = use_volume ? foreground_.model_world().depth(x, y)

@@ -77,7 +77,7 @@ class InteractionPipeline {
   fusion::DepthConverter converter_, fg_converter_;
   fusion::DepthPyramid pyramid_, fg_pyramid_;
   fusion::ModelMaps model_;
-  Image<float> hint_, gap_, bg_depth_, fg_depth_, touch_distance_;
+  Image<float> hint_, gap_, bg_depth_, fg_depth_, touch_distance_, fg_z_;
   Image<uint8_t> track_mask_, dilate_scratch_, touch_;
   VertexMap full_vertices_, fg_world_;
   Image<int32_t> touch_labels_;
