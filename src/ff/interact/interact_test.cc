@@ -145,11 +145,58 @@ TEST(Segmentation, MaskHelpers) {
 
 // A synthetic fingertip patch over the plane z = 1 (camera looking along +z at it): heights
 // below the touch distance make a candidate, 2 cm above makes none.
+// On a curved surface the point seen through a fingertip is not the point it touches: the gap
+// is measured to the nearest surface point (ComputeTouchMap's search), not along the ray.
+TEST(Touch, GapToACurvedSurfaceIsMeasuredToItsNearestPoint) {
+  const Intrinsics k(500, 500, 39.5, 29.5, 80, 60);
+  const Eigen::Vector3f c(0, 0, 1.0f);
+  const float radius = 0.05f;
+  fusion::ModelMaps bg;
+  bg.intrinsics = k;
+  bg.depth = Image<float>(k.width, k.height, 0.0f);
+  bg.vertices.resize(k.width, k.height);
+  bg.normals.resize(k.width, k.height);
+  for (int y = 0; y < k.height; ++y)
+    for (int x = 0; x < k.width; ++x) {
+      bg.vertices(x, y) = bg.normals(x, y) = Eigen::Vector3f::Zero();
+      const Eigen::Vector3f d = Eigen::Vector3f((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1).normalized();
+      const float b = d.dot(c), disc = b * b - (c.squaredNorm() - radius * radius);
+      if (disc < 0) continue;
+      const Eigen::Vector3f hit = (b - std::sqrt(disc)) * d;
+      bg.vertices(x, y) = hit;
+      bg.depth(x, y) = hit.z();
+      bg.normals(x, y) = (hit - c).normalized();
+    }
+  // A fingertip point 3 mm off the sphere where its surface turns away from the camera.
+  const Eigen::Vector3f n = Eigen::Vector3f(0.9f, 0, -0.436f).normalized();
+  const Eigen::Vector3f p = c + (radius + 0.003f) * n;
+  const int u = static_cast<int>(std::lround(k.fx * p.x() / p.z() + k.cx));
+  const int v = static_cast<int>(std::lround(k.fy * p.y() / p.z() + k.cy));
+  ASSERT_GT(bg.depth(u, v), 0.f);
+  VertexMap fg(k.width, k.height);
+  fg.fill(Eigen::Vector3f::Zero());
+  Image<float> z(k.width, k.height, 0.0f);
+  fg(u, v) = p;
+  z(u, v) = p.z();
+  TouchOptions o;
+  o.min_consistent_neighbours = 0;
+  TouchMap map;
+  ComputeTouchMap(fg, z, bg, o, map);
+  EXPECT_NEAR(map.distance(u, v), 0.003f, 0.0005f);
+  EXPECT_NEAR((map.surface_point(u, v) - (c + radius * n)).norm(), 0.f, 0.001f);
+  EXPECT_EQ(map.touch(u, v), 1);
+  // Along the ray (Listing 5 as printed) the same point reads several millimetres off.
+  o.surface_search_px = 0;
+  ComputeTouchMap(fg, z, bg, o, map);
+  EXPECT_GT(std::abs(map.distance(u, v) - 0.003f), 0.002f);
+}
+
 TEST(Touch, ContactPatchesBecomeCandidates) {
   const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
   TouchOptions o;
   o.min_contact_px = 4;
-  o.extremity_ratio = 0;
+  o.max_tip_area_m2 = 1;  // a lone square patch: no finger to test
+  o.min_tip_offset = 0;
   for (float height : {0.003f, 0.02f}) {
     VertexMap fg(kSmall.width, kSmall.height);
     fg.fill(Eigen::Vector3f::Zero());
@@ -163,13 +210,11 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
         mask.labels(x, y) = 0;
       }
     mask.sizes = {36};
-    Image<uint8_t> touch;
-    Image<float> dist;
-    ComputeTouchMap(fg, z, bg, o, touch, dist);
+    TouchMap map;
+    ComputeTouchMap(fg, z, bg, o, map);
     std::vector<input::TouchCandidate> c;
-    Image<int32_t> labels;
-    ComponentScratch scratch;
-    ExtractTouchCandidates(touch, dist, z, bg, mask, fg, o, 2.0f, c, labels, scratch);
+    TouchScratch scratch;
+    ExtractTouchCandidates(map, z, mask, fg, kSmall, o, 2.0f, c, scratch);
     if (height < o.touch_distance_m) {
       ASSERT_EQ(c.size(), 1u) << "height " << height;
       EXPECT_NEAR(c[0].position.z(), 1.0f, 1e-4f);
@@ -179,6 +224,11 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
     } else {
       EXPECT_TRUE(c.empty()) << "height " << height;
     }
+    // The same patch is 6 cm x 6 cm at 1 m: a palm, not a fingertip, for the default test.
+    TouchOptions tip = o;
+    tip.max_tip_area_m2 = TouchOptions().max_tip_area_m2;
+    ExtractTouchCandidates(map, z, mask, fg, kSmall, tip, 2.0f, c, scratch);
+    EXPECT_TRUE(c.empty()) << "height " << height;
   }
 }
 

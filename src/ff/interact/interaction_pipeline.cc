@@ -46,10 +46,14 @@ void TouchOptions::Check() const {
   FF_CHECK(contact_distance_m > 0 && touch_distance_m > 0 && neighbour_depth_m > 0,
            "touch: distances must be positive");
   FF_CHECK(touch_percentile >= 0 && touch_percentile <= 1, "touch.touch_percentile in [0, 1]");
+  FF_CHECK(max_tangent_offset_m > 0, "touch.max_tangent_offset_m must be positive");
+  FF_CHECK(surface_search_px >= 0 && surface_search_px <= 16,
+           "touch.surface_search_px in 0..16, got ", surface_search_px);
   FF_CHECK(min_consistent_neighbours >= 0 && min_consistent_neighbours <= 4,
            "touch.min_consistent_neighbours in 0..4");
   FF_CHECK(min_contact_px >= 1, "touch.min_contact_px must be >= 1");
-  FF_CHECK(extremity_ratio >= 0 && extremity_ratio <= 1, "touch.extremity_ratio in [0, 1]");
+  FF_CHECK(tip_radius_m > 0 && max_tip_area_m2 > 0, "touch.tip_radius_m and max_tip_area_m2 must be positive");
+  FF_CHECK(min_tip_offset >= 0 && min_tip_offset <= 1, "touch.min_tip_offset in [0, 1]");
   FF_CHECK(max_depth_jump_m > 0, "touch.max_depth_jump_m must be positive");
   tracker.Check();
 }
@@ -205,10 +209,10 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
       for (int x = 0; x < fgv.width(); ++x)
         fg_z(x, y) = use_volume ? foreground_.model_world().depth(x, y)
                                 : (fg_world_(x, y).isZero() ? 0.f : live(x, y).z());
-    ComputeTouchMap(fgv, fg_z, model_, options_.touch, touch_, touch_distance_);
-    ExtractTouchCandidates(touch_, touch_distance_, fg_z, model_, mask_, fg_world_, options_.touch,
-                           static_cast<float>(1 << base), result.candidates, touch_labels_,
-                           scratch_);
+    ComputeTouchMap(fgv, fg_z, model_, options_.touch, touch_map_);
+    ExtractTouchCandidates(touch_map_, fg_z, mask_, fg_world_, pyramid_.intrinsics[base],
+                           options_.touch,
+                           static_cast<float>(1 << base), result.candidates, touch_scratch_);
     result.touches = tracker_.Update(result.candidates, frame.timestamp);
   } else if (tracker_.active() > 0) {
     result.touches = tracker_.Flush(frame.timestamp);

@@ -63,7 +63,8 @@ class InteractionPipeline {
   const ObjectMonitor& objects() const { return objects_; }
   /// This frame's foreground mask at ICP base resolution (1 = foreground).
   const Image<uint8_t>& foreground_mask() const { return mask_.mask; }
-  const Image<uint8_t>& touch_map() const { return touch_; }
+  const ForegroundMask& foreground_components() const { return mask_; }
+  const Image<uint8_t>& touch_map() const { return touch_map_.touch; }
   /// The measurement pyramid of this frame (whole depth).
   const fusion::DepthPyramid& measurement() const { return pyramid_; }
   /// The live foreground vertices of this frame, world frame, base resolution (z = 0: none).
@@ -77,10 +78,11 @@ class InteractionPipeline {
   fusion::DepthConverter converter_, fg_converter_;
   fusion::DepthPyramid pyramid_, fg_pyramid_;
   fusion::ModelMaps model_;
-  Image<float> hint_, gap_, bg_depth_, fg_depth_, touch_distance_, fg_z_;
-  Image<uint8_t> track_mask_, dilate_scratch_, touch_;
+  Image<float> hint_, gap_, bg_depth_, fg_depth_, fg_z_;
+  Image<uint8_t> track_mask_, dilate_scratch_;
+  TouchMap touch_map_;
+  TouchScratch touch_scratch_;
   VertexMap full_vertices_, fg_world_;
-  Image<int32_t> touch_labels_;
   ForegroundMask mask_;
   ComponentScratch scratch_;
   ForegroundVolume foreground_;

@@ -52,8 +52,14 @@ struct TouchOptions {
   // Listing 5's threshold: foreground points whose height above the background surface behind
   // them (along its normal) is under this form the touch map's patches.
   float contact_distance_m = 0.012f;
-  // A patch touches when its `touch_percentile` height is under `touch_distance_m`: the rim of
-  // a fingertip on a surface meets it, one hovering 1 cm above stays about 8 mm clear.
+  // The gap is measured to the nearest background vertex within this many pixels (and its
+  // tangent plane), not to the one on the same ray: on a curved or oblique surface the point
+  // seen through a fingertip lies far from the point it touches (0 = the same ray). 4 px at
+  // 320x240 is ~14 mm at 0.9 m, more than a fingertip's radius.
+  int surface_search_px = 4;
+  float max_tangent_offset_m = 0.005f;  // the foot point within this of the nearest vertex
+  // A patch touches when its `touch_percentile` distance is under `touch_distance_m`: the rim
+  // of a fingertip on a surface meets it, one hovering 1 cm above stays about 8 mm clear.
   float touch_distance_m = 0.0095f;
   float touch_percentile = 0.2f;
   // Depth cameras put "flying pixels" between a silhouette and the surface behind it; a
@@ -63,10 +69,14 @@ struct TouchOptions {
   float neighbour_depth_m = 0.006f;
   int min_contact_px = 10;         // contact patches smaller than this are noise (a fingertip
                                    // on a surface at 0.8 m gives 10-25 px at 320x240)
-  // Fingertips are the extremities of the foreground: a patch counts only when it reaches at
-  // least this fraction of its component's largest distance from the component's centroid
-  // (rejects the rim of a palm or forearm that comes close to a surface).
-  float extremity_ratio = 0.75f;
+  // Fingertips are the narrow ends of the foreground: the foreground within `tip_radius_m` (3D)
+  // of a contact patch must cover less than `max_tip_area_m2` (projected; the last 3 cm of a
+  // finger are ~16 mm x 30 mm = 5 cm^2, the rim of a palm or forearm on a surface ~14 cm^2 and
+  // more) and its centroid must lie at least `min_tip_offset` x tip_radius_m from the patch
+  // (a fingertip's neighbours are all on one side: ~0.5; a patch inside a larger region: ~0).
+  float tip_radius_m = 0.03f;
+  float max_tip_area_m2 = 9e-4f;
+  float min_tip_offset = 0.3f;
   float max_depth_jump_m = 0.02f;  // connectivity of the contact map's components
   bool use_live_foreground = true; // contact test on the live foreground vertices (true) or on
                                    // the foreground volume's raycast (Listing 5 as printed)

@@ -10,19 +10,25 @@ namespace ff::interact {
 
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
-                     const TouchOptions& options, Image<uint8_t>& touch, Image<float>& distance) {
+                     const TouchOptions& options, TouchMap& map) {
   const int w = foreground_world.width(), h = foreground_world.height();
   FF_CHECK(background.depth.width() == w && background.depth.height() == h &&
                foreground_depth.width() == w && foreground_depth.height() == h,
            "ComputeTouchMap: foreground ", w, "x", h, " and background ",
            background.depth.width(), "x", background.depth.height(), " differ in size");
-  touch.resize(w, h);
-  distance.resize(w, h);
+  map.touch.resize(w, h);
+  map.distance.resize(w, h);
+  map.surface_point.resize(w, h);
+  map.surface_normal.resize(w, h);
+  const int r = options.surface_search_px;
   ParallelFor(0, h, [&](int y) {
     for (int x = 0; x < w; ++x) {
-      touch(x, y) = 0;
-      distance(x, y) = std::numeric_limits<float>::max();
+      map.touch(x, y) = 0;
+      map.distance(x, y) = std::numeric_limits<float>::max();
       const float z = foreground_depth(x, y);
+      // The surface must be in the model behind the point too: where the background has a
+      // hole (never seen, or only behind the user), a nearby vertex's tangent plane would be
+      // extrapolated across it.
       if (!(z > 0) || !(background.depth(x, y) > 0)) continue;
       // Flying-pixel test: enough foreground neighbours at a consistent depth.
       int consistent = 0;
@@ -32,97 +38,108 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
             std::abs(foreground_depth(nx[k], ny[k]) - z) < options.neighbour_depth_m)
           ++consistent;
       if (consistent < options.min_consistent_neighbours) continue;
-      // Height of the foreground point above the background surface behind it (along the
-      // surface normal, so an oblique view does not inflate it).
-      const Eigen::Vector3f d = foreground_world(x, y) - background.vertices(x, y);
-      const float height = std::abs(background.normals(x, y).dot(d));
-      distance(x, y) = height;
-      touch(x, y) = height < options.contact_distance_m ? 1 : 0;
+      // The background vertex nearest to the foreground point (the background raycast sees
+      // through the user, so the surface under a fingertip is there even where the finger
+      // hides it from the camera).
+      const Eigen::Vector3f p = foreground_world(x, y);
+      float best = std::numeric_limits<float>::max();
+      int bx = -1, by = -1;
+      for (int v = std::max(0, y - r); v <= std::min(h - 1, y + r); ++v)
+        for (int u = std::max(0, x - r); u <= std::min(w - 1, x + r); ++u) {
+          if (!(background.depth(u, v) > 0)) continue;
+          const float d2 = (background.vertices(u, v) - p).squaredNorm();
+          if (d2 < best) {
+            best = d2;
+            bx = u;
+            by = v;
+          }
+        }
+      if (bx < 0) continue;
+      // Distance to the tangent plane there (the vertex grid is a few mm coarse).
+      const Eigen::Vector3f& n = background.normals(bx, by);
+      const float signed_gap = n.dot(p - background.vertices(bx, by));
+      const float gap = std::abs(signed_gap);
+      // The foot point must lie near the vertex (the grid is a few mm coarse), else the plane
+      // is extrapolated too far.
+      if ((p - signed_gap * n - background.vertices(bx, by)).norm() > options.max_tangent_offset_m)
+        continue;
+      map.distance(x, y) = gap;
+      map.surface_point(x, y) = p - signed_gap * n;
+      map.surface_normal(x, y) = n;
+      map.touch(x, y) = gap < options.contact_distance_m ? 1 : 0;
     }
   });
 }
 
-void ExtractTouchCandidates(ImageView<const uint8_t> touch, ImageView<const float> distance,
-                            ImageView<const float> depth, const fusion::ModelMaps& background,
+void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
                             const ForegroundMask& foreground,
                             ImageView<const Eigen::Vector3f> foreground_world,
-                            const TouchOptions& options, float pixel_scale,
-                            std::vector<input::TouchCandidate>& candidates,
-                            Image<int32_t>& labels, ComponentScratch& scratch) {
-  std::vector<int> sizes;
-  LabelComponents(touch, depth, options.max_depth_jump_m, labels, sizes, scratch);
-  // Foreground components: centroid and reach (largest distance of a point from it).
-  const std::size_t nc = foreground.sizes.size();
-  std::vector<Eigen::Vector3d> centroid(nc, Eigen::Vector3d::Zero());
-  std::vector<int> count(nc, 0);
-  std::vector<float> reach(nc, 0.f);
-  const bool have_fg = foreground.labels.width() == labels.width() &&
-                       foreground.labels.height() == labels.height();
-  if (have_fg) {
-    for (int y = 0; y < labels.height(); ++y)
-      for (int x = 0; x < labels.width(); ++x) {
-        const int32_t c = foreground.labels(x, y);
-        if (c < 0 || foreground_world(x, y).isZero()) continue;
-        centroid[c] += foreground_world(x, y).cast<double>();
-        ++count[c];
-      }
-    for (std::size_t c = 0; c < nc; ++c)
-      if (count[c]) centroid[c] /= count[c];
-    for (int y = 0; y < labels.height(); ++y)
-      for (int x = 0; x < labels.width(); ++x) {
-        const int32_t c = foreground.labels(x, y);
-        if (c < 0 || foreground_world(x, y).isZero()) continue;
-        reach[c] = std::max(reach[c], static_cast<float>(
-                                          (foreground_world(x, y).cast<double>() - centroid[c]).norm()));
-      }
+                            const Intrinsics& intrinsics, const TouchOptions& options,
+                            float pixel_scale, std::vector<input::TouchCandidate>& candidates,
+                            TouchScratch& s) {
+  Image<int32_t>& labels = s.labels;
+  LabelComponents(map.touch, depth, options.max_depth_jump_m, labels, s.sizes, s.components);
+  const int w = labels.width(), h = labels.height();
+  const bool have_fg = foreground.labels.width() == w && foreground.labels.height() == h;
+  s.patches.assign(s.sizes.size(), TouchScratch::Patch());
+  int total = 0;
+  for (std::size_t c = 0; c < s.sizes.size(); ++c) {
+    s.patches[c].offset = total;
+    if (s.sizes[c] >= options.min_contact_px) total += s.sizes[c];
   }
-  struct Acc {
-    Eigen::Vector3d p = Eigen::Vector3d::Zero(), n = Eigen::Vector3d::Zero();
-    Eigen::Vector2d px = Eigen::Vector2d::Zero();
-    std::vector<float> distances;
-    int component = -1;
-    float extent = 0;  // the patch's largest distance from its component's centroid
-  };
-  std::vector<Acc> acc(sizes.size());
-  for (int y = 0; y < labels.height(); ++y)
-    for (int x = 0; x < labels.width(); ++x) {
+  s.distances.resize(total);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
       const int32_t c = labels(x, y);
-      if (c < 0 || sizes[c] < options.min_contact_px) continue;
-      Acc& a = acc[c];
-      a.p += background.vertices(x, y).cast<double>();
-      a.n += background.normals(x, y).cast<double>();
+      if (c < 0 || s.sizes[c] < options.min_contact_px) continue;
+      TouchScratch::Patch& a = s.patches[c];
+      a.p += map.surface_point(x, y).cast<double>();
+      a.n += map.surface_normal(x, y).cast<double>();
+      a.q += foreground_world(x, y).cast<double>();
       a.px += Eigen::Vector2d(x, y);
-      a.distances.push_back(distance(x, y));
-      if (have_fg) {
-        const int32_t fc = foreground.labels(x, y);
-        if (fc >= 0 && count[fc] > 0) {
-          a.component = fc;
-          a.extent = std::max(a.extent, static_cast<float>(
-              (foreground_world(x, y).cast<double>() - centroid[fc]).norm()));
-        }
-      }
+      s.distances[a.offset + a.filled++] = map.distance(x, y);
+      if (have_fg && foreground.labels(x, y) >= 0) a.component = foreground.labels(x, y);
     }
   candidates.clear();
-  for (std::size_t c = 0; c < sizes.size(); ++c) {
-    if (sizes[c] < options.min_contact_px) continue;
-    Acc& a = acc[c];
-    // Only extremities of a foreground component are fingertips.
-    if (have_fg && (a.component < 0 || a.extent < options.extremity_ratio * reach[a.component]))
-      continue;
-    // The top of the finger around the patch decides contact (see TouchOptions).
-    // The patch's low-percentile height decides contact.
-    std::vector<float>& h = a.distances;
-    const std::size_t q = static_cast<std::size_t>(options.touch_percentile * (h.size() - 1));
-    std::nth_element(h.begin(), h.begin() + q, h.end());
-    const float low = h[q];
+  const float r2 = options.tip_radius_m * options.tip_radius_m;
+  const float inv_fxfy = static_cast<float>(1.0 / (intrinsics.fx * intrinsics.fy));
+  for (std::size_t c = 0; c < s.sizes.size(); ++c) {
+    if (s.sizes[c] < options.min_contact_px) continue;
+    const TouchScratch::Patch& a = s.patches[c];
+    // The patch's low-percentile distance decides contact (see TouchOptions).
+    float* d = s.distances.data() + a.offset;
+    const std::size_t qi = static_cast<std::size_t>(options.touch_percentile * (a.filled - 1));
+    std::nth_element(d, d + qi, d + a.filled);
+    const float low = d[qi];
     if (!(low < options.touch_distance_m)) continue;
+    // The fingertip test: the foreground around the patch is narrow and to one side of it.
+    if (have_fg && a.component < 0) continue;
+    const Eigen::Vector3f q = (a.q / s.sizes[c]).cast<float>();
+    double area = 0;
+    Eigen::Vector3d around = Eigen::Vector3d::Zero();
+    int n_around = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        if (have_fg ? foreground.labels(x, y) != a.component : foreground_world(x, y).isZero())
+          continue;
+        const Eigen::Vector3f& f = foreground_world(x, y);
+        if (f.isZero() || (f - q).squaredNorm() >= r2) continue;
+        const float z = depth(x, y);
+        area += z * z * inv_fxfy;
+        around += f.cast<double>();
+        ++n_around;
+      }
+    if (n_around == 0 || area > options.max_tip_area_m2) continue;
+    const float offset = static_cast<float>((around / n_around - q.cast<double>()).norm());
+    if (offset < options.min_tip_offset * options.tip_radius_m) continue;
     input::TouchCandidate t;
-    t.position = (a.p / sizes[c]).cast<float>();
-    t.normal = a.n.norm() > 0 ? Eigen::Vector3f(a.n.normalized().cast<float>()) : Eigen::Vector3f::UnitZ();
+    t.position = (a.p / s.sizes[c]).cast<float>();
+    t.normal = a.n.norm() > 0 ? Eigen::Vector3f(a.n.normalized().cast<float>())
+                              : Eigen::Vector3f::UnitZ();
     // Pixel centres map to full resolution as (x + 0.5) * scale - 0.5.
-    t.pixel = (((a.px / sizes[c]).array() + 0.5).cast<float>() * pixel_scale - 0.5f).matrix();
+    t.pixel = (((a.px / s.sizes[c]).array() + 0.5).cast<float>() * pixel_scale - 0.5f).matrix();
     t.height_m = low;
-    t.area_px = sizes[c];
+    t.area_px = s.sizes[c];
     candidates.push_back(t);
   }
 }

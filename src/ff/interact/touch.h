@@ -4,7 +4,8 @@
 // integration), so its raycast from the current camera sees *through* the hand to the surface
 // below. Listing 5 walks each pixel's ray through the background: where the background's zero
 // crossing lies within `contact_distance_m` of the foreground point on the same ray, that
-// foreground point touches the surface. Depth-aware connected components of the touch map drop
+// foreground point touches the surface. Here the gap is measured to the nearest background
+// point instead, which is what "touching" means on a curved or oblique surface. Depth-aware connected components of the touch map drop
 // noise and give one candidate per contact patch (its surface position and normal), which
 // input::TouchTracker follows over time.
 #pragma once
@@ -14,6 +15,7 @@
 #include <Eigen/Core>
 
 #include "ff/core/image.h"
+#include "ff/core/intrinsics.h"
 #include "ff/fusion/raycast.h"
 #include "ff/input/touch_tracker.h"
 #include "ff/interact/options.h"
@@ -21,26 +23,54 @@
 
 namespace ff::interact {
 
-/// touch(u) = 1 where the foreground vertex (world; z = 0: none), which passes the flying-pixel
-/// test, lies less than options.contact_distance_m above the background surface seen through it
-/// (the background raycast's vertex and normal at the same pixel). distance(u) gets that height
-/// (metres; a large value where either is missing or the pixel is a flyer).
+/// The touch map of one frame (at the gap map's resolution).
+struct TouchMap {
+  Image<uint8_t> touch;                   // 1 = foreground point within contact distance
+  Image<float> distance;                  // its distance to the background surface, m
+                                          // (a large value where none / a flyer)
+  Image<Eigen::Vector3f> surface_point;   // the foot of that distance on the surface, world
+  Image<Eigen::Vector3f> surface_normal;  // the surface normal there
+};
+
+/// Reused buffers of ExtractTouchCandidates (no allocation per frame once warm).
+struct TouchScratch {
+  Image<int32_t> labels;  // touch-map components
+  std::vector<int> sizes;
+  ComponentScratch components;
+  struct Patch {
+    Eigen::Vector3d p = Eigen::Vector3d::Zero(), n = Eigen::Vector3d::Zero();
+    Eigen::Vector3d q = Eigen::Vector3d::Zero();  // sum of the patch's foreground points
+    Eigen::Vector2d px = Eigen::Vector2d::Zero();
+    int component = -1;
+    int offset = 0, filled = 0;  // its slice of `distances`
+  };
+  std::vector<Patch> patches;
+  std::vector<float> distances;  // every patch's pixel distances, patch after patch
+};
+
+/// map.touch(u) = 1 where the foreground vertex (world; z = 0: none), which passes the
+/// flying-pixel test, lies less than options.contact_distance_m from the background surface.
+/// The distance is measured to the surface, not along the ray: the background raycast's vertex
+/// nearest to the foreground point within options.surface_search_px pixels, and the distance
+/// to its tangent plane (so a fingertip on a curved or oblique surface reads its true gap, not
+/// the height above the point seen through it; surface_search_px = 0 takes the vertex on the
+/// same ray, Listing 5 as printed).
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
-                     const TouchOptions& options, Image<uint8_t>& touch, Image<float>& distance);
+                     const TouchOptions& options, TouchMap& map);
 
-/// One candidate per touch-map component of at least min_contact_px pixels that reaches an
-/// extremity of its foreground component and whose touch_percentile height is under
-/// touch_distance_m: the mean background point and normal of the patch, its pixel centroid
-/// scaled by `pixel_scale` (to full resolution), and that height as height_m.
-/// `foreground` (labels) and `foreground_world` (world points) give the components that the
-/// extremity test measures against.
-void ExtractTouchCandidates(ImageView<const uint8_t> touch, ImageView<const float> distance,
-                            ImageView<const float> depth, const fusion::ModelMaps& background,
+/// One candidate per touch-map component of at least min_contact_px pixels that lies at the
+/// narrow end of its foreground component (the fingertip test of TouchOptions, measured with
+/// `intrinsics`, the touch map's camera) and whose touch_percentile distance is under
+/// touch_distance_m: the mean surface point (foot point) and normal of the patch, its pixel
+/// centroid scaled by `pixel_scale` (to full resolution), and that distance as height_m.
+/// `foreground` (labels) and `foreground_world` (world points) give the components; without
+/// labels every foreground point counts as the patch's component.
+void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
                             const ForegroundMask& foreground,
                             ImageView<const Eigen::Vector3f> foreground_world,
-                            const TouchOptions& options, float pixel_scale,
-                            std::vector<input::TouchCandidate>& candidates,
-                            Image<int32_t>& labels, ComponentScratch& scratch);
+                            const Intrinsics& intrinsics, const TouchOptions& options,
+                            float pixel_scale, std::vector<input::TouchCandidate>& candidates,
+                            TouchScratch& scratch);
 
 }  // namespace ff::interact
