@@ -4,14 +4,22 @@
 //
 // The room (`sim:room`, exact depth) is fused from its first 30 frames; its surface voxels
 // become the static particles and 20,000 dynamic particles are dropped over the desk and the
-// floor around it. Measured:
+// floor around it. Measured (S: sub-steps per Step(), 8 = ParticleOptions defaults, 4 = softer
+// and cheaper; M: 0 = neighbour lists rebuilt every sub-step and no sleeping (the plain DEM),
+// 1 = lists with the default skin, 2 = lists and sleeping (the defaults)):
 //   BM_StaticExtraction       surface voxels of the fused volume -> static particles
 //   BM_SetStatic              binning them into the physics grid (sort)
-//   BM_PhysicsStep/S          one Step() (1/30 s of simulation) once the particles have landed,
-//                             S sub-steps (8: ParticleOptions defaults; 4: softer, cheaper)
+//   BM_PhysicsStep/S/M        one Step() (1/30 s of simulation) from 1.5 s after the drop, when
+//                             the heap has landed but still moves (the busiest state)
+//   BM_Drop/S/M               the first 10 s after the drop (300 Step()s: falling, landing,
+//                             settling) as one run; counters split it into 0-2 s and 5-10 s
+//   BM_HandSweep/8/2          2 s of a kinematic "hand" (a 60 x 10 cm patch of foreground
+//                             points) sweeping through the settled heap on the desk at 0.4 m/s
 //   BM_TrackingOnly           one sim frame through fusion::Pipeline (the reference)
-//   BM_TrackingPlusPhysics/S  one frame through the Pipeline, then one Step(); counters give
-//                             the pipeline and physics milliseconds per iteration
+//   BM_TrackingPlusPhysics/M/C  one frame through the Pipeline and one Step() (8 sub-steps) per
+//                             iteration over the 10 s drop window; C = 1 runs the Step() on a
+//                             second thread while the Pipeline runs (both use both cores)
+//   BM_TrackingPlusHand/C     the same over the hand sweep
 // Frames 30..89 are rendered once up front and replayed back and forth (30..89..30), so the
 // camera moves continuously and rendering is not timed. Gravity is the scene's -z rotated
 // into the fusion frame (the first camera's).
@@ -20,8 +28,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
+#include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <benchmark/benchmark.h>
@@ -49,6 +60,8 @@ struct Room {
   particles::ParticleOptions options;
   particles::StaticParticles statics;
   std::vector<Vector3f> spawn;  // dynamic particles, fusion frame
+  Eigen::Matrix3f world_from_cam0 = Eigen::Matrix3f::Identity();  // scene (z-up) from fusion frame
+  Vector3f cam0_origin_in_world = Vector3f::Zero();
   std::string error;
 };
 
@@ -76,6 +89,8 @@ Room& GetRoom() {
       const Eigen::Matrix3f world_from_cam0 =
           source.world_from_cam(0).rotation_matrix().cast<float>();
       const Eigen::Vector3f cam0_origin_in_world = source.world_from_cam(0).translation().cast<float>();
+      r.world_from_cam0 = world_from_cam0;
+      r.cam0_origin_in_world = cam0_origin_in_world;
       r.options.gravity_mps2 = world_from_cam0.transpose() * Vector3f(0, 0, -9.81f);
       r.options.bounds_min_m = volume.origin();
       r.options.bounds_max_m = volume.origin() + volume.extent();
@@ -112,10 +127,11 @@ Room& GetRoom() {
     return;                                \
   }
 
-// The benchmark argument: sub-steps per Step(). 8 = the ParticleOptions defaults; 4 = a softer,
-// cheaper setting that keeps Check()'s stability bounds (spring 2500 1/s^2: a resting particle
-// sinks 4 mm; terminal speed 0.45 m/s).
-particles::ParticleOptions WithSubsteps(particles::ParticleOptions o, int substeps) {
+// Sub-steps per Step(): 8 = the ParticleOptions defaults; 4 = a softer, cheaper setting that
+// keeps Check()'s stability bounds (spring 2500 1/s^2: a resting particle sinks 4 mm; terminal
+// speed 0.45 m/s). Mode: 0 = plain DEM (lists rebuilt every sub-step, no sleeping), 1 = lists
+// with the default skin, no sleeping, 2 = the defaults (lists and sleeping).
+particles::ParticleOptions Configure(particles::ParticleOptions o, int substeps, int mode) {
   if (substeps == 4) {
     o.substeps = 4;
     o.spring = 2500;
@@ -123,20 +139,67 @@ particles::ParticleOptions WithSubsteps(particles::ParticleOptions o, int subste
     o.shear = 2;
     o.max_speed_mps = 0.45f;
   }
+  if (mode == 0) o.neighbour_skin_m = 0;
+  if (mode <= 1) o.sleep_speed_mps = 0;
   return o;
 }
 
-// A system with the room's static particles and the dropped heap, after it has landed.
-std::unique_ptr<particles::ParticleSystem> LandedSystem(const Room& room, int substeps) {
-  auto sys = std::make_unique<particles::ParticleSystem>(WithSubsteps(room.options, substeps));
+// A system with the room's static particles and the heap, just dropped.
+std::unique_ptr<particles::ParticleSystem> DroppedSystem(const Room& room, int substeps, int mode) {
+  auto sys = std::make_unique<particles::ParticleSystem>(Configure(room.options, substeps, mode));
   sys->SetStatic(room.statics.positions);
   sys->AddDynamic(room.spawn, std::vector<Vector3f>(room.spawn.size(), Vector3f::Zero()));
+  return sys;
+}
+
+// The same after it has landed.
+std::unique_ptr<particles::ParticleSystem> LandedSystem(const Room& room, int substeps, int mode) {
+  auto sys = DroppedSystem(room, substeps, mode);
   for (int s = 0; s < kLandingSteps; ++s) sys->Step();
   return sys;
 }
 
+// The "hand": a vertical 60 x 10 cm patch of points 1 cm apart across the desk (world y 0.3 to
+// 0.9, z 0.76 to 0.86, just above the desk top at 0.75), at world x = x_world, in the fusion
+// frame.
+std::vector<Vector3f> HandPatch(const Room& room, float x_world) {
+  std::vector<Vector3f> p;
+  for (int j = 0; j <= 60; ++j)
+    for (int k = 0; k <= 10; ++k)
+      p.push_back(room.world_from_cam0.transpose() *
+                  (Vector3f(x_world, 0.3f + 0.01f * j, 0.76f + 0.01f * k) - room.cam0_origin_in_world));
+  return p;
+}
+constexpr int kSettleSteps = 300;   // 10 s after the drop: the heap has settled (and slept)
+constexpr int kSweepSteps = 60;     // 2 s of hand sweep
+constexpr float kSweepStart = -0.45f, kSweepSpeed = 0.4f;  // world x, m; m/s
+
+// The heap 10 s after the drop, built once per configuration (copied per benchmark).
+const particles::ParticleSystem& SettledSystem(const Room& room, int substeps, int mode) {
+  static std::map<std::pair<int, int>, std::unique_ptr<particles::ParticleSystem>> cache;
+  auto& sys = cache[{substeps, mode}];
+  if (!sys) {
+    sys = DroppedSystem(room, substeps, mode);
+    for (int s = 0; s < kSettleSteps; ++s) sys->Step();
+  }
+  return *sys;
+}
+
+// Moves the hand to sweep step `s` (velocities from its previous position).
+void MoveHand(const Room& room, int s, particles::ParticleSystem& sys) {
+  sys.SetForeground(HandPatch(room, kSweepStart + kSweepSpeed * room.options.dt_s * s), room.options.dt_s);
+}
+
 double Ms(std::chrono::steady_clock::duration d) {
   return std::chrono::duration<double, std::milli>(d).count();
+}
+
+// CPU time of the whole process (all threads), ms: the work done, much less sensitive than
+// wall time to other jobs on a shared machine.
+double ProcessCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
 }
 
 // With FF_PARTICLES_PNG=FILE set, BM_PhysicsStep/8 writes the final particle state seen from
@@ -198,20 +261,91 @@ void BM_SetStatic(benchmark::State& state) {
 }
 BENCHMARK(BM_SetStatic)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+void PhysicsCounters(benchmark::State& state, const particles::ParticleSystem& sys, int64_t steps,
+                     int64_t rebuilds) {
+  state.counters["steps/s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
+  const particles::ParticleStats st = sys.Stats();
+  state.counters["dynamic"] = st.num_dynamic;
+  state.counters["static"] = st.num_static;
+  state.counters["substeps"] = sys.options().substeps;
+  state.counters["asleep_at_end"] = st.num_asleep;
+  state.counters["max_speed_mps"] = st.max_speed_mps;
+  state.counters["rebuilds_per_step"] = static_cast<double>(rebuilds) / static_cast<double>(steps);
+}
+
 void BM_PhysicsStep(benchmark::State& state) {
   FF_NEED_ROOM(state);
-  auto sys = LandedSystem(room, static_cast<int>(state.range(0)));
+  auto sys = LandedSystem(room, static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  const int64_t rebuilds0 = sys->neighbour_rebuilds();
   for (auto _ : state) sys->Step();
   const char* png = std::getenv("FF_PARTICLES_PNG");
-  if (png && state.range(0) == 8) RenderParticles(room, *sys, png);
-  state.counters["steps/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
-                                                 benchmark::Counter::kIsRate);
-  state.counters["dynamic"] = sys->num_dynamic();
-  state.counters["static"] = sys->num_static();
-  state.counters["substeps"] = sys->options().substeps;
-  state.counters["max_speed_mps"] = sys->Stats().max_speed_mps;
+  if (png && state.range(0) == 8 && state.range(1) == 2) RenderParticles(room, *sys, png);
+  PhysicsCounters(state, *sys, state.iterations(), sys->neighbour_rebuilds() - rebuilds0);
 }
-BENCHMARK(BM_PhysicsStep)->Arg(8)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3.0);
+BENCHMARK(BM_PhysicsStep)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(3.0);
+
+// One iteration = the 10 s after a drop (300 Step()s); per-phase milliseconds per step.
+void BM_Drop(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  double early_ms = 0, late_ms = 0, early_cpu = 0, late_cpu = 0;
+  int64_t steps = 0, rebuilds = 0;
+  std::unique_ptr<particles::ParticleSystem> sys;
+  for (auto _ : state) {
+    state.PauseTiming();
+    sys = DroppedSystem(room, static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    state.ResumeTiming();
+    for (int s = 0; s < kSettleSteps; ++s) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const double c0 = ProcessCpuMs();
+      sys->Step();
+      const double ms = Ms(std::chrono::steady_clock::now() - t0), cpu = ProcessCpuMs() - c0;
+      if (s < 60) early_ms += ms, early_cpu += cpu;
+      if (s >= 150) late_ms += ms, late_cpu += cpu;
+    }
+    steps += kSettleSteps;
+    rebuilds += sys->neighbour_rebuilds();
+  }
+  const double runs = static_cast<double>(state.iterations());
+  PhysicsCounters(state, *sys, steps, rebuilds);
+  state.counters["ms_per_step_0_2s"] = early_ms / (60 * runs);
+  state.counters["ms_per_step_5_10s"] = late_ms / (150 * runs);
+  state.counters["cpu_ms_per_step_0_2s"] = early_cpu / (60 * runs);
+  state.counters["cpu_ms_per_step_5_10s"] = late_cpu / (150 * runs);
+}
+BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
+
+// One iteration = the 2 s hand sweep through the settled heap.
+void BM_HandSweep(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  const particles::ParticleSystem& settled =
+      SettledSystem(room, static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  int64_t steps = 0, rebuilds = 0;
+  int most_awake = 0, asleep_before = settled.Stats().num_asleep;
+  std::unique_ptr<particles::ParticleSystem> sys;
+  for (auto _ : state) {
+    state.PauseTiming();
+    sys = std::make_unique<particles::ParticleSystem>(settled);
+    const int64_t rebuilds0 = sys->neighbour_rebuilds();
+    state.ResumeTiming();
+    for (int s = 0; s < kSweepSteps; ++s) {
+      MoveHand(room, s, *sys);
+      sys->Step();
+      state.PauseTiming();
+      most_awake = std::max(most_awake, sys->num_dynamic() - sys->Stats().num_asleep);
+      state.ResumeTiming();
+    }
+    steps += kSweepSteps;
+    rebuilds += sys->neighbour_rebuilds() - rebuilds0;
+  }
+  PhysicsCounters(state, *sys, steps, rebuilds);
+  state.counters["asleep_before"] = asleep_before;
+  state.counters["most_awake"] = most_awake;
+  state.counters["foreground"] = sys->num_foreground();
+}
+BENCHMARK(BM_HandSweep)->Args({8, 2})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 // Frames kFusedFrames.. played forward then backward, so the camera path stays continuous.
 const Frame& ReplayFrame(const Room& room, int64_t i) {
@@ -233,34 +367,74 @@ void BM_TrackingOnly(benchmark::State& state) {
                                                   benchmark::Counter::kIsRate);
   state.counters["lost_frames"] = static_cast<double>(lost);
 }
-BENCHMARK(BM_TrackingOnly)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(118);
+BENCHMARK(BM_TrackingOnly)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(118);
 
-void BM_TrackingPlusPhysics(benchmark::State& state) {
-  FF_NEED_ROOM(state);
-  fusion::Pipeline pipeline = *room.pipeline;
-  auto sys = LandedSystem(room, static_cast<int>(state.range(0)));
+// Tracking and physics per iteration: sequentially, or (concurrent) the Step() on a second
+// thread while the Pipeline processes the frame. `before(i)` runs first (the hand's update).
+template <typename Before>
+void TrackAndStep(benchmark::State& state, fusion::Pipeline& pipeline, particles::ParticleSystem& sys,
+                  bool concurrent, Before&& before) {
+  const Room& room = GetRoom();
   int64_t i = 0, lost = 0;
   double pipeline_ms = 0, physics_ms = 0;
+  const int64_t rebuilds0 = sys.neighbour_rebuilds();
   for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const fusion::FrameResult r = pipeline.process(ReplayFrame(room, i++));
-    const auto t1 = std::chrono::steady_clock::now();
-    sys->Step();
-    const auto t2 = std::chrono::steady_clock::now();
-    pipeline_ms += Ms(t1 - t0);
-    physics_ms += Ms(t2 - t1);
+    before(i);
+    const Frame& frame = ReplayFrame(room, i++);
+    fusion::FrameResult r;
+    if (concurrent) {
+      double step_ms = 0;
+      std::thread physics([&] {
+        const auto t0 = std::chrono::steady_clock::now();
+        sys.Step();
+        step_ms = Ms(std::chrono::steady_clock::now() - t0);
+      });
+      const auto t0 = std::chrono::steady_clock::now();
+      r = pipeline.process(frame);
+      pipeline_ms += Ms(std::chrono::steady_clock::now() - t0);
+      physics.join();
+      physics_ms += step_ms;
+    } else {
+      const auto t0 = std::chrono::steady_clock::now();
+      r = pipeline.process(frame);
+      const auto t1 = std::chrono::steady_clock::now();
+      sys.Step();
+      const auto t2 = std::chrono::steady_clock::now();
+      pipeline_ms += Ms(t1 - t0);
+      physics_ms += Ms(t2 - t1);
+    }
     lost += r.tracking.state != fusion::TrackingState::kTracked;
   }
   const double n = static_cast<double>(state.iterations());
   state.counters["iterations/s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
   state.counters["pipeline_ms"] = pipeline_ms / n;
   state.counters["physics_ms"] = physics_ms / n;
-  state.counters["physics_share"] = physics_ms / (physics_ms + pipeline_ms);
   state.counters["lost_frames"] = static_cast<double>(lost);
-  state.counters["dynamic"] = sys->num_dynamic();
-  state.counters["static"] = sys->num_static();
+  state.counters["dynamic"] = sys.num_dynamic();
+  state.counters["asleep_at_end"] = sys.Stats().num_asleep;
+  state.counters["rebuilds_per_step"] = static_cast<double>(sys.neighbour_rebuilds() - rebuilds0) / n;
 }
-BENCHMARK(BM_TrackingPlusPhysics)->Arg(8)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(118);
+
+// The 10 s drop window with tracking (one iteration per frame: 300 iterations).
+void BM_TrackingPlusPhysics(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  fusion::Pipeline pipeline = *room.pipeline;  // a copy: each benchmark starts from the fused model
+  auto sys = DroppedSystem(room, 8, static_cast<int>(state.range(0)));
+  TrackAndStep(state, pipeline, *sys, state.range(1) != 0, [](int64_t) {});
+}
+BENCHMARK(BM_TrackingPlusPhysics)->Args({2, 0})->Args({2, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(kSettleSteps);
+
+// The hand sweep with tracking (60 iterations).
+void BM_TrackingPlusHand(benchmark::State& state) {
+  FF_NEED_ROOM(state);
+  fusion::Pipeline pipeline = *room.pipeline;
+  particles::ParticleSystem sys = SettledSystem(room, 8, 2);
+  TrackAndStep(state, pipeline, sys, state.range(0) != 0,
+               [&](int64_t i) { MoveHand(room, static_cast<int>(i), sys); });
+}
+BENCHMARK(BM_TrackingPlusHand)->Arg(0)->Arg(1)
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(kSweepSteps);
 
 }  // namespace
 

@@ -1,6 +1,7 @@
 #include "ff/particles/particle_system.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <random>
 
@@ -34,6 +35,12 @@ void ParticleOptions::Check() const {
   FF_CHECK(max_speed_mps < std::sqrt(spring) * radius_m, "ParticleOptions: max_speed_mps (",
            max_speed_mps, ") must stay below sqrt(spring) * radius_m (", std::sqrt(spring) * radius_m,
            "): a faster particle pushes through a contact");
+  FF_CHECK(non_negative(neighbour_skin_m) && neighbour_skin_m <= 2 * radius_m,
+           "ParticleOptions.neighbour_skin_m must be in [0, 2 * radius_m], got ", neighbour_skin_m);
+  FF_CHECK(non_negative(sleep_speed_mps), "ParticleOptions.sleep_speed_mps must be >= 0, got ",
+           sleep_speed_mps);
+  FF_CHECK(non_negative(sleep_time_s) && sleep_time_s <= 60,
+           "ParticleOptions.sleep_time_s must be in [0, 60] s, got ", sleep_time_s);
   FF_CHECK(bounds_min_m.allFinite() && bounds_max_m.allFinite(),
            "ParticleOptions.bounds_min_m / bounds_max_m must be finite");
   FF_CHECK((bounds_max_m - bounds_min_m).minCoeff() >= 4 * radius_m,
@@ -44,8 +51,8 @@ void ParticleOptions::Check() const {
            "ParticleOptions.max_static must be in [0, 2^26], got ", max_static);
   FF_CHECK(max_foreground >= 0 && max_foreground <= (1 << 24),
            "ParticleOptions.max_foreground must be in [0, 2^24], got ", max_foreground);
-  // The grid: one diameter per cell over the bounds (throws when it would be too large).
-  GridGeometry::Make(bounds_min_m, bounds_max_m, 2 * radius_m);
+  // The grid: one diameter plus the skin per cell over the bounds (throws when too large).
+  GridGeometry::Make(bounds_min_m, bounds_max_m, 2 * radius_m + neighbour_skin_m);
 }
 
 namespace {
@@ -56,6 +63,10 @@ struct ContactParams {
 
 // Candidate neighbours gathered per particle before the vectorised contact pass.
 constexpr int kCandidates = 256;
+// A particle is fast when it would cross half the neighbour skin within this many sub-steps;
+// fast particles are handled without lists while they are at most 1 / kFastFraction of all.
+constexpr float kFastSubsteps = 4;
+constexpr int kFastFraction = 32;
 
 // Sums the contact accelerations on particle i (position p, velocity v) from the n candidates
 // (X, Y, Z, velocities VX..). The particle itself, if among them, sits at distance 0 and is
@@ -96,6 +107,23 @@ inline void Wall(float pen, float sign, float va, float vt1, float vt2, const Co
   aa += sign * c.spring * pen - c.damping * va;
   at1 -= c.shear * vt1;
   at2 -= c.shear * vt2;
+}
+
+// The acceleration of particle i from one neighbour j, the same terms as Accumulate (scalar,
+// for the few fast particles). Swapping i and j negates it exactly.
+inline Eigen::Vector3f PairAccel(float px, float py, float pz, float vx, float vy, float vz, float qx,
+                                 float qy, float qz, float wx, float wy, float wz,
+                                 const ContactParams& c) {
+  const float dx = qx - px, dy = qy - py, dz = qz - pz;
+  const float d2 = dx * dx + dy * dy + dz * dz;
+  if (!(d2 < c.diameter2 && d2 > 1e-16f)) return Eigen::Vector3f::Zero();
+  const float inv = 1.0f / std::sqrt(d2);
+  const float nx = dx * inv, ny = dy * inv, nz = dz * inv;
+  const float overlap = c.diameter - d2 * inv;
+  const float rvx = wx - vx, rvy = wy - vy, rvz = wz - vz;
+  const float vn = rvx * nx + rvy * ny + rvz * nz;
+  const float fn = -c.spring * overlap + (c.damping - c.shear) * vn;
+  return {fn * nx + c.shear * rvx, fn * ny + c.shear * rvy, fn * nz + c.shear * rvz};
 }
 
 void CheckFinite(const std::vector<Eigen::Vector3f>& p, const char* what) {
@@ -144,13 +172,26 @@ void ParticleSystem::FixedSet::Build(const GridGeometry& g, const Eigen::Vector3
 
 ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(options) {
   options_.Check();
-  grid_ = GridGeometry::Make(options_.bounds_min_m, options_.bounds_max_m, 2 * options_.radius_m);
+  grid_ = GridGeometry::Make(options_.bounds_min_m, options_.bounds_max_m,
+                             2 * options_.radius_m + options_.neighbour_skin_m);
   const std::size_t n = static_cast<std::size_t>(options_.max_dynamic);
-  for (auto* a : {&x_, &y_, &z_, &vx_, &vy_, &vz_, &tx_, &ty_, &tz_, &tvx_, &tvy_, &tvz_})
+  for (auto* a : {&x_, &y_, &z_, &vx_, &vy_, &vz_, &tx_, &ty_, &tz_, &tvx_, &tvy_, &tvz_, &x0_,
+                  &y0_, &z0_})
     a->resize(n);
-  id_.resize(n);
-  tid_.resize(n);
-  cells_.resize(n);
+  for (auto* a : {&id_, &tid_, &cells_, &still_, &tstill_, &list_dyn_, &list_static_, &list_fg_})
+    a->resize(n);
+  wake_.assign(n, 0);
+  fast_.assign(n, 0);
+  fast_list_.reserve(n);
+  fast_cells_.resize(n);
+  for (auto* a : {&eax_, &eay_, &eaz_}) a->resize(n);
+  fast_table_.Reset(grid_);
+  fast_table_.Reserve(options_.max_dynamic);
+  if (options_.sleep_speed_mps > 0) {
+    const double h = static_cast<double>(options_.dt_s) / options_.substeps;
+    sleep_substeps_ = static_cast<uint32_t>(
+        std::max(2.0, std::ceil(static_cast<double>(options_.sleep_time_s) / h)));
+  }
   table_.Reset(grid_);
   table_.Reserve(options_.max_dynamic);
   static_.table.Reset(grid_);
@@ -170,6 +211,8 @@ int ParticleSystem::SetStatic(const std::vector<Eigen::Vector3f>& positions) {
            "ParticleSystem::SetStatic: ", positions.size(), " points exceed max_static (",
            options_.max_static, ")");
   static_.Build(grid_, options_.bounds_min_m, options_.bounds_max_m, positions, nullptr);
+  std::fill_n(still_.begin(), n_, 0u);  // the support may have changed under sleeping particles
+  rebuild_ = true;
   return static_.size();
 }
 
@@ -184,6 +227,7 @@ void ParticleSystem::SetForeground(const std::vector<Eigen::Vector3f>& positions
            options_.max_foreground, ")");
   std::swap(fg_, fg_prev_);
   fg_.Build(grid_, options_.bounds_min_m, options_.bounds_max_m, positions, &velocities);
+  rebuild_ = true;
 }
 
 void ParticleSystem::SetForeground(const std::vector<Eigen::Vector3f>& positions, float frame_dt_s) {
@@ -223,12 +267,14 @@ void ParticleSystem::SetForeground(const std::vector<Eigen::Vector3f>& positions
     fg_.vy[s] = (py - by) * inv_dt;
     fg_.vz[s] = (pz - bz) * inv_dt;
   });
+  rebuild_ = true;
 }
 
 void ParticleSystem::ClearForeground() {
   const std::vector<Eigen::Vector3f> none;
   fg_.Build(grid_, options_.bounds_min_m, options_.bounds_max_m, none, &none);
   fg_prev_.Build(grid_, options_.bounds_min_m, options_.bounds_max_m, none, &none);
+  rebuild_ = true;
 }
 
 void ParticleSystem::AddDynamic(const std::vector<Eigen::Vector3f>& positions,
@@ -255,16 +301,10 @@ void ParticleSystem::AddDynamic(const std::vector<Eigen::Vector3f>& positions,
     vy_[n_] = velocities[i].y();
     vz_[n_] = velocities[i].z();
     id_[n_] = next_id_++;
+    still_[n_] = 0;  // awake, and it wakes its neighbours
   }
-  // Re-bin from the current arrays: copy them to the staging side first.
-  std::copy_n(x_.begin(), n_, tx_.begin());
-  std::copy_n(y_.begin(), n_, ty_.begin());
-  std::copy_n(z_.begin(), n_, tz_.begin());
-  std::copy_n(vx_.begin(), n_, tvx_.begin());
-  std::copy_n(vy_.begin(), n_, tvy_.begin());
-  std::copy_n(vz_.begin(), n_, tvz_.begin());
-  std::copy_n(id_.begin(), n_, tid_.begin());
   Rebin();
+  rebuild_ = true;
 }
 
 void ParticleSystem::Spawn(const Eigen::Vector3f& lo_in, const Eigen::Vector3f& hi_in, int count,
@@ -296,22 +336,220 @@ void ParticleSystem::Spawn(const Eigen::Vector3f& lo_in, const Eigen::Vector3f& 
 void ParticleSystem::ClearDynamic() {
   n_ = 0;
   table_.Build(cells_.data(), 0);
+  fast_list_.clear();
+  rebuild_ = true;
 }
 
 void ParticleSystem::Rebin() {
-  ParallelFor(0, n_, [&](int i) { cells_[i] = grid_.CellOf(tx_[i], ty_[i], tz_[i]); });
+  ParallelFor(0, n_, [&](int i) { cells_[i] = grid_.CellOf(x_[i], y_[i], z_[i]); });
   table_.Build(cells_.data(), n_);
   const uint32_t* order = table_.order();
   ParallelFor(0, n_, [&](int s) {
     const uint32_t i = order[s];
-    x_[s] = tx_[i];
-    y_[s] = ty_[i];
-    z_[s] = tz_[i];
-    vx_[s] = tvx_[i];
-    vy_[s] = tvy_[i];
-    vz_[s] = tvz_[i];
-    id_[s] = tid_[i];
+    tx_[s] = x_[i];
+    ty_[s] = y_[i];
+    tz_[s] = z_[i];
+    tvx_[s] = vx_[i];
+    tvy_[s] = vy_[i];
+    tvz_[s] = vz_[i];
+    tid_[s] = id_[i];
+    tstill_[s] = still_[i];
   });
+  std::swap(x_, tx_);
+  std::swap(y_, ty_);
+  std::swap(z_, tz_);
+  std::swap(vx_, tvx_);
+  std::swap(vy_, tvy_);
+  std::swap(vz_, tvz_);
+  std::swap(id_, tid_);
+  std::swap(still_, tstill_);
+}
+
+uint32_t ParticleSystem::ListOf(int i) {
+  const float cut = 2 * options_.radius_m + options_.neighbour_skin_m, cut2 = cut * cut;
+  const std::size_t cap = static_cast<std::size_t>(list_cap_);
+  const float px = x0_[i], py = y0_[i], pz = z0_[i];
+  uint32_t* out = list_.data() + static_cast<std::size_t>(i) * cap;
+  uint32_t count = 0;
+  // Every slot of set (SX, SY, SZ) within the cut-off; past the capacity only counted.
+  // Branch-free (about half the candidates are kept, unpredictably): every slot is written at
+  // the next free position and kept by advancing the count.
+  auto add = [&](const CellTable& table, const float* SX, const float* SY, const float* SZ,
+                 const uint8_t* skip, uint32_t self) {
+    ForEachNeighbourRun(table, px, py, pz, [&](uint32_t b, uint32_t e) {
+      for (uint32_t j = b; j < e; ++j) {
+        const float dx = SX[j] - px, dy = SY[j] - py, dz = SZ[j] - pz;
+        const bool keep = (dx * dx + dy * dy + dz * dz < cut2) & (j != self) & !(skip && skip[j]);
+        out[std::min<std::size_t>(count, cap - 1)] = j;
+        count += keep;
+      }
+    });
+  };
+  // Dynamic neighbours at their build positions (x0_: the table bins those), so a list built
+  // later for a woken particle is the one it would have got at the build. Fast particles
+  // find their own pairs.
+  add(table_, x0_.data(), y0_.data(), z0_.data(), fast_.data(), static_cast<uint32_t>(i));
+  const uint32_t nd = count;
+  if (static_.size() > 0)
+    add(static_.table, static_.x.data(), static_.y.data(), static_.z.data(), nullptr, UINT32_MAX);
+  const uint32_t ns = count - nd;
+  if (fg_.size() > 0) add(fg_.table, fg_.x.data(), fg_.y.data(), fg_.z.data(), nullptr, UINT32_MAX);
+  list_dyn_[i] = nd;
+  list_static_[i] = ns;
+  list_fg_[i] = count - nd - ns;
+  return count;
+}
+
+void ParticleSystem::BuildLists() {
+  ++rebuilds_;
+  std::copy_n(x_.begin(), n_, x0_.begin());
+  std::copy_n(y_.begin(), n_, y0_.begin());
+  std::copy_n(z_.begin(), n_, z0_.begin());
+  const float cut = 2 * options_.radius_m + options_.neighbour_skin_m, cut2 = cut * cut;
+  // Fast particles (they would cross half the skin within kFastSubsteps sub-steps) get no
+  // list: FastPass queries the grid for them afresh, so they do not force rebuilds. Only while
+  // they are few; in a general rush (a drop) everyone gets a list.
+  const float h = options_.dt_s / options_.substeps;
+  const float v_fast = 0.5f * options_.neighbour_skin_m / (kFastSubsteps * h);
+  fast_list_.clear();
+  for (int i = 0; i < n_; ++i) {
+    const float v2 = vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i];
+    fast_[i] = options_.neighbour_skin_m > 0 && still_[i] < sleep_substeps_ && v2 > v_fast * v_fast;
+    if (fast_[i]) fast_list_.push_back(static_cast<uint32_t>(i));
+  }
+  if (static_cast<int>(fast_list_.size()) > n_ / kFastFraction) {
+    for (uint32_t f : fast_list_) fast_[f] = 0;
+    fast_list_.clear();
+  }
+  const bool has_fg = fg_.size() > 0;
+  for (;;) {
+    const std::size_t cap = static_cast<std::size_t>(list_cap_);
+    if (list_.size() < static_cast<std::size_t>(n_) * cap) list_.resize(static_cast<std::size_t>(n_) * cap);
+    std::atomic<uint32_t> most{0};
+    ParallelForDynamic(0, n_, 256, [&](int i) {
+      list_dyn_[i] = list_static_[i] = list_fg_[i] = 0;
+      if (fast_[i]) return;
+      // A sleeping particle needs no list (its awake neighbours' lists wake it; a woken
+      // particle gets its list then), unless the foreground has come near it: then it wakes.
+      if (still_[i] >= sleep_substeps_) {
+        const float px = x_[i], py = y_[i], pz = z_[i];
+        bool fg_near = false;
+        if (has_fg)
+          ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
+            for (uint32_t j = b; j < e; ++j) {
+              const float dx = fg_.x[j] - px, dy = fg_.y[j] - py, dz = fg_.z[j] - pz;
+              fg_near |= dx * dx + dy * dy + dz * dz < cut2;
+            }
+          });
+        if (!fg_near) return;
+        still_[i] = 1;  // awake, not moving
+      }
+      const uint32_t total = ListOf(i);
+      if (total > cap) {
+        uint32_t m = most.load(std::memory_order_relaxed);
+        while (total > m && !most.compare_exchange_weak(m, total, std::memory_order_relaxed)) {
+        }
+      }
+    });
+    if (most.load() <= cap) break;
+    // A denser neighbourhood than any before: grow the lists (with room to spare) and redo.
+    const uint32_t m = most.load();
+    list_cap_ = static_cast<int>((m + m / 4 + 15) / 16 * 16);
+  }
+}
+
+void ParticleSystem::FastPass(float h, bool& woke) {
+  const float r = options_.radius_m;
+  const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
+  const Eigen::Vector3f g = options_.gravity_mps2;
+  const Eigen::Vector3f lo = options_.bounds_min_m, hi = options_.bounds_max_m;
+  const float vmax2 = options_.max_speed_mps * options_.max_speed_mps;
+  const bool sleep_on = options_.sleep_speed_mps > 0;
+  const float sleep2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
+  const uint32_t sleep_n = sleep_substeps_;
+  const int m = static_cast<int>(fast_list_.size());
+  // Bin the fast particles at their current positions (they are few: serial).
+  for (int k = 0; k < m; ++k) {
+    const uint32_t f = fast_list_[k];
+    fast_cells_[k] = grid_.CellOf(x_[f], y_[f], z_[f]);
+  }
+  fast_table_.Build(fast_cells_.data(), m);
+  const uint32_t* fast_order = fast_table_.order();
+  std::fill_n(eax_.begin(), n_, 0.0f);
+  std::fill_n(eay_.begin(), n_, 0.0f);
+  std::fill_n(eaz_.begin(), n_, 0.0f);
+  for (int k = 0; k < m; ++k) {
+    const uint32_t f = fast_list_[k];
+    const float px = x_[f], py = y_[f], pz = z_[f], vx = vx_[f], vy = vy_[f], vz = vz_[f];
+    Eigen::Vector3f a = Eigen::Vector3f::Zero();
+    // Slow dynamic particles: binned at the last rebuild and within half the skin of it, so
+    // the 27 cells (a diameter plus the skin wide) around the current position hold every one
+    // that can touch. The reaction goes to the slow particle (equal and opposite); a sleeping
+    // one acts as resting and is woken.
+    ForEachNeighbourRun(table_, px, py, pz, [&](uint32_t b, uint32_t e) {
+      for (uint32_t j = b; j < e; ++j) {
+        if (fast_[j]) continue;
+        const Eigen::Vector3f aj =
+            PairAccel(px, py, pz, vx, vy, vz, x_[j], y_[j], z_[j], vx_[j], vy_[j], vz_[j], c);
+        if (aj.isZero(0)) continue;
+        a += aj;
+        if (still_[j] >= sleep_n) {
+          wake_[j] = 1;
+          woke = true;
+        } else {
+          eax_[j] -= aj.x();
+          eay_[j] -= aj.y();
+          eaz_[j] -= aj.z();
+        }
+      }
+    });
+    if (static_.size() > 0)
+      ForEachNeighbourRun(static_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
+        for (uint32_t j = b; j < e; ++j)
+          a += PairAccel(px, py, pz, vx, vy, vz, static_.x[j], static_.y[j], static_.z[j], 0, 0, 0, c);
+      });
+    if (fg_.size() > 0)
+      ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
+        for (uint32_t j = b; j < e; ++j)
+          a += PairAccel(px, py, pz, vx, vy, vz, fg_.x[j], fg_.y[j], fg_.z[j], fg_.vx[j], fg_.vy[j],
+                         fg_.vz[j], c);
+      });
+    // Other fast particles: each side of a pair computes its own (exactly opposite) term.
+    ForEachNeighbourRun(fast_table_, px, py, pz, [&](uint32_t b, uint32_t e) {
+      for (uint32_t s = b; s < e; ++s) {
+        const uint32_t j = fast_list_[fast_order[s]];
+        if (j != f)
+          a += PairAccel(px, py, pz, vx, vy, vz, x_[j], y_[j], z_[j], vx_[j], vy_[j], vz_[j], c);
+      }
+    });
+    float ax = a.x(), ay = a.y(), az = a.z();
+    Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
+    Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
+    Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
+    Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
+    Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
+    Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
+    float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
+    const float s2 = nvx * nvx + nvy * nvy + nvz * nvz;
+    if (s2 > vmax2) {
+      const float k2 = options_.max_speed_mps / std::sqrt(s2);
+      nvx *= k2;
+      nvy *= k2;
+      nvz *= k2;
+    }
+    tvx_[f] = nvx;
+    tvy_[f] = nvy;
+    tvz_[f] = nvz;
+    tx_[f] = std::clamp(px + nvx * h, lo.x(), hi.x());
+    ty_[f] = std::clamp(py + nvy * h, lo.y(), hi.y());
+    tz_[f] = std::clamp(pz + nvz * h, lo.z(), hi.z());
+    // A fast particle does not fall asleep; once it has been slow for nearly the sleep time,
+    // a rebuild gives it a list (and it may sleep from there).
+    const bool slow = sleep_on && s2 < sleep2;
+    const uint32_t next = slow ? std::min(still_[f] + 1, sleep_n - 1) : 0u;
+    if (next == sleep_n - 1) rebuild_ = true;
+    tstill_[f] = next;
+  }
 }
 
 void ParticleSystem::Step() {
@@ -322,24 +560,67 @@ void ParticleSystem::Step() {
 
 void ParticleSystem::SubStep(float h) {
   if (n_ == 0) return;
+  if (rebuild_) {
+    Rebin();
+    BuildLists();
+    rebuild_ = false;
+  }
   const float r = options_.radius_m;
   const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
   const Eigen::Vector3f g = options_.gravity_mps2;
   const Eigen::Vector3f lo = options_.bounds_min_m, hi = options_.bounds_max_m;
   const float vmax2 = options_.max_speed_mps * options_.max_speed_mps;
-  const bool has_static = static_.size() > 0, has_fg = fg_.size() > 0;
+  const bool sleep_on = options_.sleep_speed_mps > 0;
+  const float sleep2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
+  const uint32_t sleep_n = sleep_substeps_;
+  const float half_skin = 0.5f * options_.neighbour_skin_m, half_skin2 = half_skin * half_skin;
   const float* X = x_.data();
   const float* Y = y_.data();
   const float* Z = z_.data();
   const float* VX = vx_.data();
   const float* VY = vy_.data();
   const float* VZ = vz_.data();
+  const uint32_t* STILL = still_.data();
+  const float* SX = static_.x.data();
+  const float* SY = static_.y.data();
+  const float* SZ = static_.z.data();
+  const float* FX = fg_.x.data();
+  const float* FY = fg_.y.data();
+  const float* FZ = fg_.z.data();
+  const float* FVX = fg_.vx.data();
+  const float* FVY = fg_.vy.data();
+  const float* FVZ = fg_.vz.data();
+  const std::size_t cap = static_cast<std::size_t>(list_cap_);
+  std::atomic<bool> moved_far{false}, woke{false};
+  const int num_fast = static_cast<int>(fast_list_.size());
+  if (num_fast > 0) {
+    bool fast_woke = false;
+    FastPass(h, fast_woke);
+    if (fast_woke) woke.store(true);
+  }
+  const uint8_t* FAST = fast_.data();
+  const float* EAX = eax_.data();
+  const float* EAY = eay_.data();
+  const float* EAZ = eaz_.data();
   ParallelForDynamic(0, n_, 256, [&](int i) {
-    const float px = X[i], py = Y[i], pz = Z[i], vx = VX[i], vy = VY[i], vz = VZ[i];
+    if (num_fast > 0 && FAST[i]) return;  // FastPass moved it
+    const float px = X[i], py = Y[i], pz = Z[i];
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * cap;
+    const uint32_t nd = list_dyn_[i], ns = list_static_[i], nf = list_fg_[i];
+    const uint32_t still = STILL[i];
+    if (still >= sleep_n) {  // asleep: stays put (its awake neighbours wake it)
+      tx_[i] = px;
+      ty_[i] = py;
+      tz_[i] = pz;
+      tvx_[i] = tvy_[i] = tvz_[i] = 0.0f;
+      tstill_[i] = still;
+      return;
+    }
+    const float vx = VX[i], vy = VY[i], vz = VZ[i];
     float ax = 0, ay = 0, az = 0;
-    // 1. Contacts. The neighbour runs are short (a few particles per cell), too short for SIMD
-    // on their own: copy them into one candidate list (contiguous copies) and evaluate it in
-    // one vectorised pass. Static candidates get zero velocity.
+    // 1. Contacts with the listed neighbours. Lists are a few dozen entries: copy the
+    // neighbours' data into one contiguous candidate list and evaluate it in one vectorised
+    // pass (static candidates get zero velocity).
     alignas(32) float cx[kCandidates], cy[kCandidates], cz[kCandidates];
     alignas(32) float cvx[kCandidates], cvy[kCandidates], cvz[kCandidates];
     int count = 0;
@@ -353,39 +634,40 @@ void ParticleSystem::SubStep(float h) {
       Accumulate(cx, cy, cz, cvx, cvy, cvz, count, px, py, pz, vx, vy, vz, c, ax, ay, az);
       count = 0;
     };
-    auto gather = [&](const float* SX, const float* SY, const float* SZ, const float* SVX,
-                      const float* SVY, const float* SVZ, uint32_t b, uint32_t e) {
-      while (b < e) {
-        if (count == kCandidates) flush();
-        const int m = std::min<int>(static_cast<int>(e - b), kCandidates - count);
-        // Plain loops: runs are a few elements, too short for a memmove call to pay off.
-        for (int q = 0; q < m; ++q) {
-          cx[count + q] = SX[b + q];
-          cy[count + q] = SY[b + q];
-          cz[count + q] = SZ[b + q];
-        }
-        for (int q = 0; q < m; ++q) {
-          cvx[count + q] = SVX ? SVX[b + q] : 0.0f;
-          cvy[count + q] = SVX ? SVY[b + q] : 0.0f;
-          cvz[count + q] = SVX ? SVZ[b + q] : 0.0f;
-        }
-        count += m;
-        b += static_cast<uint32_t>(m);
-      }
-    };
-    ForEachNeighbourRun(table_, px, py, pz, [&](uint32_t b, uint32_t e) {
-      gather(X, Y, Z, VX, VY, VZ, b, e);
-    });
-    if (has_static)
-      ForEachNeighbourRun(static_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-        gather(static_.x.data(), static_.y.data(), static_.z.data(), nullptr, nullptr, nullptr, b, e);
-      });
-    if (has_fg)
-      ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-        gather(fg_.x.data(), fg_.y.data(), fg_.z.data(), fg_.vx.data(), fg_.vy.data(),
-               fg_.vz.data(), b, e);
-      });
+    for (uint32_t q = 0; q < nd; ++q, ++count) {
+      if (count == kCandidates) flush();
+      const uint32_t j = nb[q];
+      cx[count] = X[j];
+      cy[count] = Y[j];
+      cz[count] = Z[j];
+      cvx[count] = VX[j];
+      cvy[count] = VY[j];
+      cvz[count] = VZ[j];
+    }
+    for (uint32_t q = nd; q < nd + ns; ++q, ++count) {
+      if (count == kCandidates) flush();
+      const uint32_t j = nb[q];
+      cx[count] = SX[j];
+      cy[count] = SY[j];
+      cz[count] = SZ[j];
+      cvx[count] = cvy[count] = cvz[count] = 0.0f;
+    }
+    for (uint32_t q = nd + ns; q < nd + ns + nf; ++q, ++count) {
+      if (count == kCandidates) flush();
+      const uint32_t j = nb[q];
+      cx[count] = FX[j];
+      cy[count] = FY[j];
+      cz[count] = FZ[j];
+      cvx[count] = FVX[j];
+      cvy[count] = FVY[j];
+      cvz[count] = FVZ[j];
+    }
     flush();
+    if (num_fast > 0) {  // reactions of the fast particles touching it
+      ax += EAX[i];
+      ay += EAY[i];
+      az += EAZ[i];
+    }
     // The bounds as walls.
     Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
     Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
@@ -402,16 +684,55 @@ void ParticleSystem::SubStep(float h) {
       nvy *= k;
       nvz *= k;
     }
+    const float nx = std::clamp(px + nvx * h, lo.x(), hi.x());
+    const float ny = std::clamp(py + nvy * h, lo.y(), hi.y());
+    const float nz = std::clamp(pz + nvz * h, lo.z(), hi.z());
+    // Sleep bookkeeping: a slow sub-step away from the foreground counts towards sleep (at
+    // sleep_n in a row the particle stops); a fast one (counter 0) wakes the sleeping
+    // neighbours in its list. Several threads may flag the same neighbour: atomic stores.
+    const bool slow = sleep_on && s2 < sleep2;
+    const uint32_t next = !slow ? 0u : nf > 0 ? 1u : std::min(still + 1, sleep_n);
+    if (next >= sleep_n) nvx = nvy = nvz = 0.0f;
+    if (next == 0 && sleep_on)
+      for (uint32_t q = 0; q < nd; ++q)
+        if (STILL[nb[q]] >= sleep_n) {
+          __atomic_store_n(&wake_[nb[q]], uint8_t{1}, __ATOMIC_RELAXED);
+          if (!woke.load(std::memory_order_relaxed)) woke.store(true, std::memory_order_relaxed);
+        }
     tvx_[i] = nvx;
     tvy_[i] = nvy;
     tvz_[i] = nvz;
-    tx_[i] = std::clamp(px + nvx * h, lo.x(), hi.x());
-    ty_[i] = std::clamp(py + nvy * h, lo.y(), hi.y());
-    tz_[i] = std::clamp(pz + nvz * h, lo.z(), hi.z());
-    tid_[i] = id_[i];
+    tx_[i] = nx;
+    ty_[i] = ny;
+    tz_[i] = nz;
+    tstill_[i] = next;
+    // 3. Moved half the skin since the lists were built: they may miss a contact soon.
+    const float dx = nx - x0_[i], dy = ny - y0_[i], dz = nz - z0_[i];
+    if (dx * dx + dy * dy + dz * dz >= half_skin2 && !moved_far.load(std::memory_order_relaxed))
+      moved_far.store(true, std::memory_order_relaxed);
   });
-  // 3. Back into cell order.
-  Rebin();
+  std::swap(x_, tx_);
+  std::swap(y_, ty_);
+  std::swap(z_, tz_);
+  std::swap(vx_, tvx_);
+  std::swap(vy_, tvy_);
+  std::swap(vz_, tvz_);
+  std::swap(still_, tstill_);
+  if (woke.load()) {
+    // The woken particles are awake (not moving) and get their lists now, from the build
+    // positions; one that does not fit the capacity waits for a rebuild (it sits still
+    // meanwhile: asleep for one more sub-step).
+    std::atomic<bool> overflow{false};
+    const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
+    ParallelFor(0, n_, [&](int i) {
+      if (!wake_[i]) return;
+      wake_[i] = 0;
+      still_[i] = 1;
+      if (ListOf(i) > cap32) overflow.store(true, std::memory_order_relaxed);
+    });
+    if (overflow.load()) rebuild_ = true;
+  }
+  if (moved_far.load()) rebuild_ = true;
 }
 
 std::vector<Eigen::Vector3f> ParticleSystem::Positions() const {
@@ -441,6 +762,7 @@ ParticleStats ParticleSystem::Stats() const {
     max2 = std::max(max2, v.squaredNorm());
   }
   s.max_speed_mps = std::sqrt(max2);
+  for (int i = 0; i < n_; ++i) s.num_asleep += asleep(i);
   return s;
 }
 

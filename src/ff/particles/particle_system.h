@@ -7,19 +7,35 @@
 //               with their velocities; they push dynamic particles but are not pushed back
 //   dynamic     simulated: gravity, contacts with all three sets, the bounds as walls
 // Each Step() advances `dt_s` in `substeps` equal sub-steps. A sub-step:
-//   1. for every dynamic particle (in parallel), visit the 27 grid cells around it in each set
-//      and sum the pair accelerations of every overlapping neighbour j (d = p_j - p_i,
-//      n = d / |d|, overlap = 2r - |d|, v = v_j - v_i):
+//   1. for every awake dynamic particle (in parallel), sum the pair accelerations of every
+//      overlapping neighbour j in its neighbour list (d = p_j - p_i, n = d / |d|,
+//      overlap = 2r - |d|, v = v_j - v_i):
 //        spring  -spring * overlap * n          (pushes apart)
 //        damping  damping * (v . n) n           (removes approach speed: inelastic)
 //        shear    shear * (v - (v . n) n)       (tangential drag: friction-like)
 //      and the same with each wall of the bounds as the other body;
 //   2. symplectic Euler: v += (gravity + a) h, |v| clamped to max_speed_mps, p += v h;
-//   3. re-bin the dynamic set: cell ids, radix sort, and reorder its arrays into cell order
-//      (structure of arrays, so neighbours' data are contiguous).
+//   3. when some particle has moved more than half the skin since the lists were built (or a
+//      set changed): re-bin the dynamic set (cell ids, radix sort, reorder its arrays into
+//      cell order) and rebuild the lists from the 27 grid cells around each particle.
+// Neighbour lists (Verlet lists): every neighbour within 2r + neighbour_skin_m of a dynamic
+// particle, in all three sets, so the lists stay complete until some particle has moved half
+// the skin; at rest they are reused for many frames and the grid is not touched.
+// Fast particles: at a rebuild, the few particles (at most 1/32 of them) fast enough to cross
+// half the skin within 4 sub-steps get no list; each sub-step they query the grid themselves
+// (serially) and hand the reactions to the slow particles they touch, so a handful of
+// particles falling off an edge does not force a rebuild every sub-step.
+// Sleeping (as in Bullet / PhysX): a particle slower than sleep_speed_mps for sleep_time_s
+// stops (v = 0) and is skipped; it still acts as a neighbour at rest. It wakes when an awake
+// particle that has it in its list (or a fast one touching it) moves faster than
+// sleep_speed_mps, or when the foreground comes within the list cut-off; a particle with a
+// foreground neighbour never sleeps, and SetStatic wakes everything. A sleeping particle has
+// no list; a woken one gets the list it would have got at the last rebuild (from the build
+// positions), so waking costs no rebuild.
 // All particles have the same mass, so forces are written per unit mass (accelerations), and
 // pair accelerations are equal and opposite: momentum is conserved by dynamic-dynamic contacts.
-// Buffers are sized by the max_* options at construction; Step() does not allocate.
+// Buffers are sized by the max_* options at construction; Step() allocates only when the
+// neighbour lists grow to a denser neighbourhood than any seen before.
 // Units: metres, seconds; world frame = whatever frame the caller's points are in (the fusion
 // volume's frame, where "down" is rarely -z: give `gravity_mps2` in that frame).
 #pragma once
@@ -55,6 +71,20 @@ struct ParticleOptions {
   // Speed clamp (a terminal velocity). max_speed * h <= radius: no particle skips past a
   // sphere within a sub-step; max_speed < sqrt(spring) * radius: none pushes through a contact.
   float max_speed_mps = 0.9f;
+  // Neighbour-list skin, metres: lists hold every neighbour within 2r + skin and are rebuilt
+  // when some particle has moved skin / 2. Larger: fewer rebuilds while particles move, but
+  // longer lists to scan every sub-step. 0 rebuilds every sub-step. At most 2r (the grid cell
+  // is 2r + skin).
+  float neighbour_skin_m = 0.005f;
+  // Sleeping: a particle slower than sleep_speed_mps (m/s) for sleep_time_s (s) is put to
+  // sleep (v = 0, skipped) until a neighbour moves faster than sleep_speed_mps. The contacts
+  // have no static friction, so a heap never stops creeping (10 s after a drop most of the
+  // room's heap still creeps at 5-20 mm/s); freezing what creeps slower than 2 cm/s (a
+  // diameter per second) for 0.3 s stands in for that friction. 0.3 s is long enough that no
+  // particle in flight (its speed changes by g * 0.3 s = 2.9 m/s) or bouncing qualifies.
+  // sleep_speed_mps = 0 turns sleeping off.
+  float sleep_speed_mps = 0.02f;
+  float sleep_time_s = 0.3f;
   // The simulation box (walls), world frame, metres: e.g. the fusion volume's extent.
   Eigen::Vector3f bounds_min_m = Eigen::Vector3f(-1, -1, -1);
   Eigen::Vector3f bounds_max_m = Eigen::Vector3f(1, 1, 1);
@@ -74,6 +104,7 @@ struct ParticleStats {
   double potential_energy = 0; // J/kg, relative to the world origin
   Eigen::Vector3d momentum = Eigen::Vector3d::Zero();  // sum v, (kg m/s)/kg
   double max_speed_mps = 0;
+  int num_asleep = 0;          // dynamic particles asleep (skipped by Step)
 };
 
 class ParticleSystem {
@@ -116,6 +147,12 @@ class ParticleSystem {
   Eigen::Vector3f position(int n) const { return {x_[n], y_[n], z_[n]}; }
   Eigen::Vector3f velocity(int n) const { return {vx_[n], vy_[n], vz_[n]}; }
   const std::vector<uint32_t>& ids() const { return id_; }
+  /// Whether dynamic particle n (current order) is asleep.
+  bool asleep(int n) const { return still_[n] >= sleep_substeps_; }
+  /// Neighbour-list rebuilds (re-binning the dynamic set) since construction.
+  int64_t neighbour_rebuilds() const { return rebuilds_; }
+  /// Particles handled without a list at the last rebuild (fast and few: see BuildLists).
+  int num_fast() const { return static_cast<int>(fast_list_.size()); }
   std::vector<Eigen::Vector3f> Positions() const;
   std::vector<Eigen::Vector3f> Velocities() const;
   /// Static / foreground particle positions in their sorted order.
@@ -142,19 +179,46 @@ class ParticleSystem {
   };
 
   void SubStep(float h);
-  void Rebin();  // cell ids of x_.., radix sort, reorder every dynamic array
+  void Rebin();       // cell ids of x_.., radix sort, reorder every dynamic array into cell order
+  void BuildLists();  // neighbour lists of every dynamic particle from the three cell tables
+  // Particle i's list from the build positions x0_..; returns its length (it was written only
+  // when that is at most list_cap_).
+  uint32_t ListOf(int i);
+  // The fast particles' sub-step: their contacts from the grid, reactions into ea*_.
+  void FastPass(float h, bool& woke);
 
   ParticleOptions options_;
   GridGeometry grid_;
   FixedSet static_;
   FixedSet fg_, fg_prev_;
-  // Dynamic set, structure of arrays in cell order, and the next state / reorder staging.
+  // Dynamic set, structure of arrays in cell order (as of the last re-bin), and the next
+  // state / reorder staging (swapped with the current one after each sub-step).
   int n_ = 0;
   std::vector<float> x_, y_, z_, vx_, vy_, vz_;
-  std::vector<float> tx_, ty_, tz_, tvx_, tvy_, tvz_;  // after the sub-step, unsorted
+  std::vector<float> tx_, ty_, tz_, tvx_, tvy_, tvz_;
+  // Sub-steps in a row each particle has been slower than sleep_speed_mps; asleep at
+  // sleep_substeps_ (0: it moved faster in the last sub-step, which wakes its neighbours).
+  std::vector<uint32_t> still_, tstill_;
+  uint32_t sleep_substeps_ = UINT32_MAX;
+  // Set (atomically) during a sub-step for a sleeping particle that a moving one wakes.
+  std::vector<uint8_t> wake_;
+  // Fast particles (no lists; see BuildLists): flags per slot, their slots, their grid at
+  // the current positions, and the reactions they put on slow particles (accelerations).
+  std::vector<uint8_t> fast_;
+  std::vector<uint32_t> fast_list_, fast_cells_;
+  CellTable fast_table_;
+  std::vector<float> eax_, eay_, eaz_;
   std::vector<uint32_t> id_, tid_, cells_;
   uint32_t next_id_ = 0;
   CellTable table_;
+  // Neighbour lists: particle i's neighbours at list_[i * list_cap_ ...]: list_dyn_[i] dynamic
+  // slots, then list_static_[i] static slots, then list_fg_[i] foreground slots. Positions at
+  // the last build (x0_..) measure how far particles have moved since.
+  std::vector<uint32_t> list_, list_dyn_, list_static_, list_fg_;
+  int list_cap_ = 48;
+  std::vector<float> x0_, y0_, z0_;
+  bool rebuild_ = true;  // a set changed: re-bin and rebuild before the next sub-step
+  int64_t rebuilds_ = 0;
   double time_s_ = 0;
 };
 

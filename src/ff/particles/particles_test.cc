@@ -265,6 +265,161 @@ TEST(Particles, MovingForegroundPushesRestingParticles) {
   EXPECT_EQ(sys.num_foreground(), 0);
 }
 
+// A resting lattice on the floor and a few particles thrown into it: the thrown ones are fast
+// (no lists), the lattice uses lists.
+void LatticeAndProjectiles(ParticleSystem& sys) {
+  std::vector<Vector3f> p, v;
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) {
+      p.emplace_back(-0.2f + i * 0.021f, -0.2f + j * 0.021f, 0.0101f);
+      v.push_back(Vector3f::Zero());
+    }
+  for (int k = 0; k < 8; ++k) {
+    p.emplace_back(-0.3f, -0.18f + k * 0.045f, 0.012f);
+    v.emplace_back(0.6f, 0.05f * (k % 3), 0.0f);
+  }
+  sys.AddDynamic(p, v);
+}
+
+TEST(Particles, NeighbourListsAndFastParticlesMatchFreshGridQueries) {
+  ParticleOptions fresh;
+  fresh.bounds_min_m = Vector3f(-0.35f, -0.3f, 0.0f);
+  fresh.bounds_max_m = Vector3f(0.35f, 0.3f, 0.3f);
+  fresh.sleep_speed_mps = 0;
+  ParticleOptions listed = fresh;
+  fresh.neighbour_skin_m = 0;  // lists rebuilt from the grid every sub-step, nobody fast
+  ParticleSystem a(fresh), b(listed);
+  LatticeAndProjectiles(a);
+  LatticeAndProjectiles(b);
+  int fast_seen = 0;
+  for (int s = 0; s < 15; ++s) {  // 0.5 s: the projectiles plough into the lattice
+    a.Step();
+    b.Step();
+    fast_seen = std::max(fast_seen, b.num_fast());
+  }
+  EXPECT_EQ(a.num_fast(), 0);
+  EXPECT_GT(fast_seen, 0) << "the fast path was not exercised";
+  EXPECT_LT(b.neighbour_rebuilds(), a.neighbour_rebuilds() / 2);
+  // Same contacts, summed in another order: the same motion up to rounding.
+  std::vector<Vector3f> pa(a.num_dynamic()), pb(b.num_dynamic());
+  for (int n = 0; n < a.num_dynamic(); ++n) pa[a.ids()[n]] = a.position(n);
+  for (int n = 0; n < b.num_dynamic(); ++n) pb[b.ids()[n]] = b.position(n);
+  float worst = 0, moved = 0;
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    worst = std::max(worst, (pa[i] - pb[i]).norm());
+    if (i < 400) moved = std::max(moved, std::abs(pa[i].x() - (-0.2f + (i / 20) * 0.021f)));
+  }
+  EXPECT_GT(moved, 0.01f) << "the projectiles did not reach the lattice";
+  EXPECT_LT(worst, 1e-4f);
+}
+
+TEST(Particles, FastParticlesConserveMomentum) {
+  ParticleOptions o = FreeSpace();
+  o.sleep_speed_mps = 0;
+  o.bounds_min_m = Vector3f(-0.35f, -0.3f, -0.1f);
+  o.bounds_max_m = Vector3f(0.35f, 0.3f, 0.1f);
+  ParticleSystem sys(o);
+  LatticeAndProjectiles(sys);  // no gravity: the lattice floats, the walls are not touched
+  Eigen::Vector3d p0 = sys.Stats().momentum;
+  int fast_seen = 0;
+  for (int s = 0; s < 20; ++s) {
+    sys.Step();
+    fast_seen = std::max(fast_seen, sys.num_fast());
+    ASSERT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
+  }
+  EXPECT_GT(fast_seen, 0);
+  EXPECT_GT(sys.Stats().kinetic_energy, 0.0);
+}
+
+TEST(Particles, SleepingParticlesWakeWhenPushed) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.3f, -0.2f, 0.0f);
+  o.bounds_max_m = Vector3f(0.5f, 0.2f, 0.3f);
+  const float r = o.radius_m;
+  ParticleSystem sys(o);
+  std::vector<Vector3f> row;
+  for (int i = 0; i < 5; ++i) row.emplace_back(0.05f + i * 0.025f, 0.0f, r);
+  sys.AddDynamic(row, std::vector<Vector3f>(row.size(), Vector3f::Zero()));
+  for (int s = 0; s < 30; ++s) sys.Step();
+  EXPECT_EQ(sys.Stats().num_asleep, 5) << "resting particles should sleep after 1 s";
+  for (int n = 0; n < 5; ++n) EXPECT_EQ(sys.velocity(n), Vector3f::Zero());
+  double mean_x0 = 0;
+  for (int n = 0; n < 5; ++n) mean_x0 += sys.position(n).x() / 5;
+  // Asleep, nothing changes them.
+  const int64_t rebuilds = sys.neighbour_rebuilds();
+  for (int s = 0; s < 10; ++s) sys.Step();
+  EXPECT_EQ(sys.neighbour_rebuilds(), rebuilds);
+  double mean_x_still = 0;
+  for (int n = 0; n < 5; ++n) mean_x_still += sys.position(n).x() / 5;
+  EXPECT_EQ(mean_x_still, mean_x0);
+  // The hand of MovingForegroundPushesRestingParticles: the first particle it reaches wakes,
+  // pushes the next, which wakes, and so on.
+  const float speed = 0.3f, dt = o.dt_s;
+  float hand_x = -0.1f;
+  int fewest_asleep = 5;
+  for (int s = 0; s < 30; ++s) {
+    hand_x += speed * dt;
+    std::vector<Vector3f> p;
+    for (int j = -4; j <= 4; ++j)
+      for (int k = 0; k <= 6; ++k) p.emplace_back(hand_x, j * 0.01f, 0.002f + k * 0.01f);
+    sys.SetForeground(p, dt);
+    sys.Step();
+    fewest_asleep = std::min(fewest_asleep, sys.Stats().num_asleep);
+  }
+  EXPECT_EQ(fewest_asleep, 0);
+  double mean_x1 = 0;
+  for (int n = 0; n < 5; ++n) {
+    mean_x1 += sys.position(n).x() / 5;
+    EXPECT_GT(sys.position(n).x(), hand_x + r) << "particle " << sys.ids()[n] << " is behind the hand";
+  }
+  EXPECT_GT(mean_x1 - mean_x0, 0.05) << "the particles were not pushed";
+  // And a sleeping heap wakes when a particle is dropped on it.
+  sys.ClearForeground();
+  for (int s = 0; s < 60; ++s) sys.Step();
+  ASSERT_EQ(sys.Stats().num_asleep, 5);
+  const Vector3f top = sys.position(2) + Vector3f(0.003f, 0, 0.1f);
+  sys.AddDynamic({top}, {Vector3f::Zero()});
+  int most_awake = 0;
+  for (int s = 0; s < 15; ++s) {
+    sys.Step();
+    most_awake = std::max(most_awake, sys.num_dynamic() - sys.Stats().num_asleep);
+  }
+  EXPECT_GE(most_awake, 2) << "the particle it hit did not wake";
+}
+
+TEST(Particles, SleepingHeapSettlesAndHoldsItsEnergy) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  ParticleSystem sys(o);
+  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  auto total = [&] {
+    const ParticleStats st = sys.Stats();
+    return st.kinetic_energy + st.potential_energy;
+  };
+  const double start = total();
+  double highest = start;
+  for (int s = 0; s < 150; ++s) {  // 5 s
+    sys.Step();
+    highest = std::max(highest, total());
+  }
+  // Sleeping only removes energy (it zeroes slow velocities): never more than at the start.
+  EXPECT_LE(highest, start + 1e-3 * std::abs(start));
+  EXPECT_LT(total(), start - 0.05 * 9.81 * 300);
+  const ParticleStats st = sys.Stats();
+  EXPECT_GT(st.num_asleep, 270) << "the heap did not go to sleep";
+  EXPECT_LT(st.max_speed_mps, 0.05);
+  // The bottom layer carries the heap (about 1 mm of spring per layer above it) but none has
+  // been pushed through the floor.
+  float lowest = 1;
+  for (int n = 0; n < sys.num_dynamic(); ++n) lowest = std::min(lowest, sys.position(n).z());
+  EXPECT_GT(lowest, 0.5f * o.radius_m);
+  // Asleep, it stays exactly where it is.
+  const double settled = total();
+  for (int s = 0; s < 30; ++s) sys.Step();
+  EXPECT_NEAR(total(), settled, 1e-3 * std::abs(settled));
+}
+
 TEST(Particles, SpawnFillsABoxAndRejectsTooMany) {
   ParticleOptions o;
   o.bounds_min_m = Vector3f(-0.2f, -0.2f, 0.0f);
@@ -300,6 +455,11 @@ TEST(Particles, BadOptionsAndInputsThrow) {
   bad([](ParticleOptions& o) { o.max_speed_mps = 1.0f; });  // pushes through a contact
   bad([](ParticleOptions& o) { o.damping = 100; });         // too stiff damping for h
   bad([](ParticleOptions& o) { o.max_dynamic = 0; });
+  bad([](ParticleOptions& o) { o.neighbour_skin_m = -0.001f; });
+  bad([](ParticleOptions& o) { o.neighbour_skin_m = 0.03f; });  // more than a diameter
+  bad([](ParticleOptions& o) { o.sleep_speed_mps = NAN; });
+  bad([](ParticleOptions& o) { o.sleep_time_s = -1; });
+  bad([](ParticleOptions& o) { o.sleep_time_s = 100; });
   bad([](ParticleOptions& o) {
     o.radius_m = 0.0005f;  // 2000^3 cells over the default bounds
     o.max_speed_mps = 0.04f;
