@@ -80,8 +80,11 @@ struct TouchOptions {
   float max_depth_jump_m = 0.02f;  // connectivity of the contact map's components
   bool use_live_foreground = true; // contact test on the live foreground vertices (true) or on
                                    // the foreground volume's raycast (Listing 5 as printed)
-  // Three frames before a touch goes down: noise rarely forms a patch three frames running.
-  input::TouchTrackerOptions tracker{0.04f, 3, 2, 0.0f};
+  // Five frames (167 ms) before a touch goes down: the depth camera's edge effects make a
+  // fingertip hovering 1-1.5 cm up form a contact patch in ~30 % of frames, rarely five running
+  // (eval touch: 10.7 false touches per minute with three frames, 2.7 with five, the same
+  // detections).
+  input::TouchTrackerOptions tracker{0.04f, 5, 2, 0.0f};
   void Check() const;
 };
 
