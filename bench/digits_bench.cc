@@ -4,6 +4,9 @@
 //   OMP_NUM_THREADS=1 OMP_WAIT_POLICY=passive build/bench/bench_digits [--benchmark_format=json]
 //
 // Counters: frames/s (one frame = one 3-image illumination cycle, i.e. 30 Hz of the camera).
+#include <algorithm>
+#include <array>
+#include <chrono>
 #include <memory>
 #include <vector>
 
@@ -71,20 +74,39 @@ void BM_DigitsImageSteps(benchmark::State& state) {
   FingertipScratch ts;
   std::array<LaserPoint, kNumDigits> points;
   std::vector<Fingertip> tips;
+  // Per-step timers (wall time, microseconds per frame): the profile of steps 1-6.
+  using Clock = std::chrono::steady_clock;
+  std::array<double, 6> step_s{};
+  auto lap = [](Clock::time_point& t) {
+    const Clock::time_point now = Clock::now();
+    const double s = std::chrono::duration<double>(now - t).count();
+    t = now;
+    return s;
+  };
   std::size_t i = 0;
   for (auto _ : state) {
     const sim::DigitsFrames& f = fx.frames[i++ % fx.frames.size()];
+    Clock::time_point t = Clock::now();
     SubtractAmbient(f.ambient, f.laser, f.led, laser, led);
+    step_s[0] += lap(t);
     DownsampleLed(led, o.segmentation.factor, small);
+    step_s[1] += lap(t);
     const std::vector<Valley> valleys = FindValleys(small, o.segmentation, mask);
+    step_s[2] += lap(t);
     CarveSeams(small, valleys, prior, o.segmentation, sobel, seams);
+    step_s[3] += lap(t);
     DetectLaserPoints(laser, seams, prior, o.segmentation.factor, cal.intrinsics, cal.laser_plane,
                       cal.laser_origin_cam, &fx.pipeline->models(), o.laser, ls, points);
-    DetectFingertips(small, mask, seams, prior, o.segmentation.factor, cal.intrinsics, cal.led_k_dn_m2, o.fingertips,
-                     ts, tips);
+    step_s[4] += lap(t);
+    DetectFingertips(small, mask, seams, prior, &points, o.segmentation.factor, cal.intrinsics, cal.led_k_dn_m2,
+                     o.fingertips, ts, tips);
+    step_s[5] += lap(t);
     benchmark::DoNotOptimize(tips.data());
   }
   state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  const char* names[6] = {"us_ambient", "us_downsample", "us_valleys", "us_seams", "us_laser", "us_fingertips"};
+  const double n = std::max<double>(1.0, static_cast<double>(state.iterations()));
+  for (int k = 0; k < 6; ++k) state.counters[names[k]] = 1e6 * step_s[k] / n;
 }
 BENCHMARK(BM_DigitsImageSteps)->Unit(benchmark::kMicrosecond);
 

@@ -58,6 +58,14 @@ struct Stats {
   double process_s = 0;
   std::array<double, sim::kNumFingers> tip_error_px_sum{};
   std::array<int, sim::kNumFingers> tip_error_n{};
+  // Per-stage breakdown (each stage given exact inputs from the ground truth):
+  //   laser: observed laser point vs the model's laser centroid of the true pose (calibrated
+  //          geometry, the user's true bones); counts where both / only one exist;
+  //   fk_exact: FK from that exact laser point; ik_exact: IK from the exact laser point and the
+  //          exact fingertip (projected true fingertip centre, its true distance).
+  std::array<double, sim::kNumFingers> laser_error_m_sum{};
+  std::array<int, sim::kNumFingers> laser_both{}, laser_missed{}, laser_spurious{};
+  ErrorAcc fk_exact, ik_exact;
 };
 
 bool IsGesture(const std::string& name) {
@@ -88,12 +96,24 @@ Stats EvaluateSequence(const sim::DigitsSensorOptions& sensor_options, const Dig
   const int n = std::max(1, static_cast<int>(std::floor(sequence.duration() * rate_hz + 1e-9)) + 1);
   sim::DigitsFrames frames;
   const Rigid3d cam_from_hand_cal = calibration.hand_from_camera.inverse();
+  DigitsCalibration truth_cal = calibration;  // the user's true bones (limit study: 10 % off)
+  truth_cal.shape = sequence.shape;
+  Intrinsics pinhole = calibration.intrinsics;
+  pinhole.distortion = Distortion();
   for (int i = 0; i < n; ++i) {
     const double t = t0 + i / rate_hz;
     sim::HandPose truth = sequence.PoseAt(t);
     if (modify) modify(truth);
     const sim::HandJoints joints = sim::ForwardKinematics(sequence.shape, truth);
     const sim::HandSurface surface = sim::BuildHandSurface(sequence.shape, joints);
+    // The true fingertip sphere centre of digit f in the calibrated camera frame.
+    auto TrueFingertipCam = [&](int f) {
+      const std::vector<int> chain = sim::FingerChain(f);
+      const Eigen::Vector3d tip_h = truth.world_from_hand.inverse() * joints.position(chain.back());
+      const Eigen::Vector3d prev_h = truth.world_from_hand.inverse() * joints.position(chain[chain.size() - 2]);
+      const Eigen::Vector3d c_h = tip_h - (tip_h - prev_h).normalized() * sim::FingertipRadius(sequence.shape, f);
+      return Eigen::Vector3d(cam_from_hand_cal * c_h);
+    };
     tracer.SetHand(&surface);
     sensor.Render(tracer, truth.world_from_hand, seed, i, t - t0, frames);
     const auto start = std::chrono::steady_clock::now();
@@ -102,22 +122,47 @@ Stats EvaluateSequence(const sim::DigitsSensorOptions& sensor_options, const Dig
     ++st.frames;
     st.ik.Add(r.ik_pose, truth);
     st.fk.Add(r.fk_pose, truth);
+    {
+      std::array<DigitAngleEstimate, kNumDigits> fk_ex, ik_ex;
+      for (int f = 0; f < sim::kNumFingers; ++f) {
+        Eigen::Vector3d p_true;
+        const bool hit = ModelLaserPoint(truth_cal, f, truth.angles[f], pipeline_options.models.laser_ray_step_rad, p_true);
+        if (hit && r.laser[f].valid) {
+          st.laser_error_m_sum[f] += (r.laser[f].point_cam - p_true).norm();
+          ++st.laser_both[f];
+        } else if (hit) {
+          ++st.laser_missed[f];
+        } else if (r.laser[f].valid) {
+          ++st.laser_spurious[f];
+        }
+        const Eigen::Vector3d tip = TrueFingertipCam(f);
+        std::vector<Eigen::Vector3d> tips;
+        if (tip.z() > 1e-3)
+          tips.emplace_back(pinhole.fx * tip.x() / tip.z() + pinhole.cx, pinhole.fy * tip.y() / tip.z() + pinhole.cy,
+                            tip.norm());
+        fk_ex[f] = SolveFk(pipeline.models()[f], hit ? &p_true : nullptr);
+        ik_ex[f] = SolveIk(pipeline.models()[f], pinhole, hit ? &p_true : nullptr, tips, nullptr, pipeline_options.ik);
+      }
+      st.fk_exact.Add(PoseFromEstimates(fk_ex), truth);
+      st.ik_exact.Add(PoseFromEstimates(ik_ex), truth);
+    }
     for (int f = 0; f < sim::kNumFingers; ++f) {
       st.laser_found[f] += r.laser[f].valid;
       {
         // Fingertip error against the projected true fingertip sphere centre (calibrated mount).
-        const std::vector<int> chain = sim::FingerChain(f);
-        const Eigen::Vector3d tip_h = truth.world_from_hand.inverse() * joints.position(chain.back());
-        const Eigen::Vector3d prev_h = truth.world_from_hand.inverse() * joints.position(chain[chain.size() - 2]);
-        const Eigen::Vector3d c_h = tip_h - (tip_h - prev_h).normalized() * sim::FingertipRadius(sequence.shape, f);
-        const Eigen::Vector3d c = cam_from_hand_cal * c_h;
+        const Eigen::Vector3d c = TrueFingertipCam(f);
         if (c.z() > 1e-3) {
           const Intrinsics& K = calibration.intrinsics;
           const Eigen::Vector2d d = K.Distort(Eigen::Vector2d(c.x() / c.z(), c.y() / c.z()));
           const Eigen::Vector2d px(K.fx * d.x() + K.cx, K.fy * d.y() + K.cy);
-          // Detected: a fingertip peak within 10 px of the true fingertip.
+          // Detected: a fingertip peak within 10 px of the true fingertip centre; a region end
+          // of this digit within 10 px of the true sphere's top (the silhouette edge it marks).
+          const Eigen::Vector2d top(px.x(), px.y() - K.fy * sim::FingertipRadius(sequence.shape, f) / c.z());
           double best = std::numeric_limits<double>::infinity();
-          for (const Fingertip& tp : r.tips) best = std::min(best, (px - tp.peak_px).norm());
+          for (const Fingertip& tp : r.tips) {
+            if (tp.region_end && tp.region_digit != f) continue;
+            best = std::min(best, ((tp.region_end ? top : px) - tp.peak_px).norm());
+          }
           if (best < 10.0) {
             ++st.tip_found[f];
             st.tip_error_px_sum[f] += best;
@@ -143,6 +188,45 @@ Stats EvaluateSequence(const sim::DigitsSensorOptions& sensor_options, const Dig
     if (per_frame) per_frame(i, pipeline, r, truth);
   }
   return st;
+}
+
+// Where the error comes from: each stage measured alone (see Stats).
+nlohmann::json StageBreakdown(const Stats& st) {
+  nlohmann::json j;
+  nlohmann::json laser, tips;
+  double sum = 0;
+  int both = 0;
+  for (int f = 0; f < sim::kNumFingers; ++f) {
+    nlohmann::json l;
+    l["error_mm_mean"] = st.laser_both[f] ? 1000.0 * st.laser_error_m_sum[f] / st.laser_both[f] : 0.0;
+    l["frames_both"] = st.laser_both[f];
+    l["frames_missed"] = st.laser_missed[f];      // the true pose meets the laser, none detected
+    l["frames_spurious"] = st.laser_spurious[f];  // detected, the true pose misses the laser
+    laser[sim::FingerName(f)] = l;
+    sum += st.laser_error_m_sum[f];
+    both += st.laser_both[f];
+    nlohmann::json t;
+    t["detected"] = st.frames ? static_cast<double>(st.tip_found[f]) / st.frames : 0.0;
+    t["error_px_mean"] = st.tip_error_n[f] ? st.tip_error_px_sum[f] / st.tip_error_n[f] : 0.0;
+    tips[sim::FingerName(f)] = t;
+  }
+  laser["all_error_mm_mean"] = both ? 1000.0 * sum / both : 0.0;
+  j["laser_point_vs_model_of_true_pose"] = laser;
+  j["fingertip_detection"] = tips;
+  nlohmann::json fk, ik;
+  Put(fk, "", st.fk_exact);
+  Put(ik, "", st.ik_exact);
+  for (int f = 0; f < sim::kNumFingers; ++f) {
+    fk["pip_error_deg_per_finger"][sim::FingerName(f)] = st.fk_exact.Joint(f, 1);
+    ik["pip_error_deg_per_finger"][sim::FingerName(f)] = st.ik_exact.Joint(f, 1);
+    ik["dip_error_deg_per_finger"][sim::FingerName(f)] = st.ik_exact.Joint(f, 2);
+  }
+  j["fk_given_exact_laser_point"] = fk;
+  j["ik_given_exact_laser_point_and_fingertip"] = ik;
+  j["note"] =
+      "each stage alone: the laser detector against the model laser centroid of the true pose; FK and IK fed "
+      "exact inputs (that centroid, the projected true fingertip centre at its true distance)";
+  return j;
 }
 
 nlohmann::json Brief(const Stats& st) {
@@ -319,6 +403,7 @@ nlohmann::json RunDigitsEval(const DigitsEvalOptions& options) {
     per_finger[sim::FingerName(f)] = pf;
   }
   j["per_finger"] = per_finger;
+  j["stage_breakdown"] = StageBreakdown(st);
   nlohmann::json per_posture = nlohmann::json::object();
   for (const auto& [name, acc] : st.per_posture) {
     nlohmann::json p;

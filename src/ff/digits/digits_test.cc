@@ -201,15 +201,52 @@ TEST(DigitsSteps, FingertipTemplateFindsASphere) {
   SeamPrior prior;
   for (int i = 0; i < kNumDigits; ++i) prior.region_digit[i] = i;
   FingertipOptions o;
+  o.region_ends = false;  // the thesis' template search
   FingertipScratch scratch;
   std::vector<Fingertip> tips;
-  DetectFingertips(img, mask, seams, prior, 1, K, k, o, scratch, tips);
+  DetectFingertips(img, mask, seams, prior, nullptr, 1, K, k, o, scratch, tips);
   ASSERT_EQ(tips.size(), 1u) << "one sphere, one peak";
   const double u = K.fx * c.x() / c.z() + K.cx, v = K.fy * c.y() / c.z() + K.cy;
   EXPECT_NEAR(tips[0].peak_px.x(), u, 1.0);
   EXPECT_NEAR(tips[0].peak_px.y(), v, 1.0);
   EXPECT_NEAR(tips[0].depth_m, c.z() - r, 0.01);
   EXPECT_EQ(tips[0].region_digit, 4);
+}
+
+TEST(DigitsSteps, RegionEndFollowsAFingerUpFromItsLaserLine) {
+  // A bright vertical finger (columns 38-42, rows 12-59) in a dark image, its laser centroid at
+  // row 40; a second blob (rows 2-8) elsewhere must not matter. The end is the finger's top edge.
+  const Intrinsics K(70, 70, 39.5, 29.5, 80, 60);
+  Image<float> img(80, 60, 0.f);
+  Image<uint8_t> mask(80, 60, 0);
+  for (int y = 12; y < 60; ++y)
+    for (int x = 38; x <= 42; ++x) img(x, y) = 40.f;
+  for (int y = 2; y <= 8; ++y)
+    for (int x = 60; x <= 64; ++x) img(x, y) = 40.f;
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) mask(x, y) = img(x, y) > 5 ? 255 : 0;
+  Seams seams;
+  seams.rows = 60;
+  seams.x.assign(kNumSeams * 60, -10.f);  // everything in region 4
+  SeamPrior prior;
+  for (int i = 0; i < kNumDigits; ++i) prior.region_digit[i] = i;
+  std::array<LaserPoint, kNumDigits> laser;
+  laser[4].valid = true;
+  laser[4].centroid_px = Eigen::Vector2d(40, 40);
+  FingertipOptions o;
+  o.check_max_score = 100;  // a flat bar is no sphere: the check is not under test here
+  FingertipScratch scratch;
+  std::vector<Fingertip> tips;
+  DetectFingertips(img, mask, seams, prior, &laser, 1, K, 0.6, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u);
+  EXPECT_TRUE(tips[0].region_end);
+  EXPECT_EQ(tips[0].region_digit, 4);
+  EXPECT_NEAR(tips[0].peak_px.x(), 40.0, 0.6);
+  EXPECT_NEAR(tips[0].peak_px.y(), 11.5, 0.6);  // the upper edge of row 12
+  // Without the laser, the region's top row is the other blob (the seams say nothing more).
+  DetectFingertips(img, mask, seams, prior, nullptr, 1, K, 0.6, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u);
+  EXPECT_NEAR(tips[0].peak_px.y(), 1.5, 0.6);
 }
 
 TEST(DigitsCalibrationTest, FitPlaneRecoversAPlaneAndRejectsColinearPoints) {
@@ -274,6 +311,7 @@ TEST(DigitsKinematics, IkReturnsTheAnglesOfModelObservations) {
   pinhole.distortion = Distortion();
   IkOptions ik;
   ik.lambda_coupling = 0;  // exact observations: no prior needed
+  ik.lambda_curl = 0;
   for (int f = sim::kIndex; f <= sim::kPinky; ++f)
     for (const auto& ab : {std::array<double, 3>{20, 40, 3}, std::array<double, 3>{50, 30, -4},
                            std::array<double, 3>{35, 70, 0}}) {
@@ -290,6 +328,59 @@ TEST(DigitsKinematics, IkReturnsTheAnglesOfModelObservations) {
       EXPECT_NEAR(e.a / kDeg, ab[0], 1.5) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
       EXPECT_NEAR(e.b / kDeg, ab[1], 1.5) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
       EXPECT_NEAR(e.abd / kDeg, ab[2], 1.5) << sim::FingerName(f);
+    }
+}
+
+TEST(DigitsKinematics, PlanarChainMatchesTheTabulatedFingertip) {
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f)
+    for (double a : {0.0, 30.0, 80.0})
+      for (double b : {0.0, 45.0, 100.0}) {
+        const Eigen::Vector3d grid = models[f].TipAt(a * kDeg, b * kDeg).cast<double>();
+        const Eigen::Vector3d chain = models[f].TipAtDip(a * kDeg, b * kDeg, kDipPerPip * b * kDeg);
+        EXPECT_LT((grid - chain).norm(), 0.002) << sim::FingerName(f) << " " << a << "/" << b;
+      }
+}
+
+TEST(DigitsKinematics, IkFitsDipWhenTheFingertipIsSeen) {
+  // Model observations of poses off the DIP coupling (the named postures' DIP ~ 0.6 PIP): the
+  // laser point and the region end (top of the fingertip sphere, LED depth 20 % too far).
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  Intrinsics pinhole = cal.intrinsics;
+  pinhole.distortion = Distortion();
+  IkOptions ik;
+  ik.lambda_coupling = 0.01;
+  ik.lambda_dip_prior = 0;
+  ik.lambda_curl = 0.1;
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f)
+    for (const auto& abd : {std::array<double, 3>{25, 30, 20}, std::array<double, 3>{40, 50, 30},
+                            std::array<double, 3>{20, 20, 10}}) {
+      const double a = abd[0] * kDeg, b = abd[1] * kDeg, dip = abd[2] * kDeg;
+      Eigen::Vector3f lp;
+      if (!models[f].LaserAt(a, b, lp)) continue;
+      const Eigen::Vector3d las = lp.cast<double>();
+      const Eigen::Vector3d tip = models[f].TipAtDip(a, b, dip);
+      const Eigen::Vector2d px(pinhole.fx * tip.x() / tip.z() + pinhole.cx,
+                               pinhole.fy * (tip.y() - models[f].tip_radius) / tip.z() + pinhole.cy);
+      const std::vector<Eigen::Vector3d> tips = {Eigen::Vector3d(px.x(), px.y(), -1.2 * tip.norm())};
+      const DigitAngleEstimate e = SolveIk(models[f], pinhole, &las, tips, nullptr, ik);
+      ASSERT_TRUE(e.dip_free) << sim::FingerName(f);
+      // The fit explains both observations: the fingertip's top and the laser point. (The
+      // fingertip's image pins its ray, not its depth: where the finger's plane passes near the
+      // camera, PIP and DIP trade along that ray and the priors choose; docs/digits.md.)
+      const Eigen::Vector3d tip_e = ApplyAbduction(models[f], models[f].TipAtDip(e.a, e.b, e.dip), e.abd);
+      const Eigen::Vector2d px_e(pinhole.fx * tip_e.x() / tip_e.z() + pinhole.cx,
+                                 pinhole.fy * (tip_e.y() - models[f].tip_radius) / tip_e.z() + pinhole.cy);
+      EXPECT_LT((px_e - px).norm(), 2.0) << sim::FingerName(f) << " " << abd[0] << "/" << abd[1];
+      Eigen::Vector3f lp_e;
+      ASSERT_TRUE(models[f].LaserAt(e.a, e.b, lp_e));
+      EXPECT_LT((ApplyAbduction(models[f], lp_e.cast<double>(), e.abd) - las).norm(), 0.002) << sim::FingerName(f);
+      EXPECT_NEAR(e.a / kDeg, abd[0], 3.0) << sim::FingerName(f) << " " << abd[0] << "/" << abd[1];
+      // Off the coupling the fit beats the coupled model (DIP = 0.84 PIP) at the fingertip.
+      const Eigen::Vector3d tip_c = models[f].TipAt(a, b).cast<double>();
+      EXPECT_GT((tip_c - tip).norm(), 0.001);
     }
 }
 
@@ -355,12 +446,39 @@ TEST(DigitsGestures, TemplatesClassifyThemselvesAndPinchIsContinuous) {
   EXPECT_GT(pinch, open);
 }
 
+TEST(DigitsGestures, FkTemplatesClassifyTheirOwnEstimates) {
+  // The templates are the named postures through the model; their own FK estimates (the model
+  // laser point of each posture) classify as that posture, and an empty frame as open_palm.
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  const GestureTemplates t = BuildGestureTemplates(cal, models, FingerModelOptions());
+  ASSERT_EQ(t.flexion.size(), GestureNames().size());
+  for (const auto& name : GestureNames()) {
+    const sim::HandPose pose = sim::NamedPosture(name);
+    std::array<DigitAngleEstimate, kNumDigits> fk;
+    for (int f = 0; f < kNumDigits; ++f) {
+      Eigen::Vector3d p;
+      const bool hit = ModelLaserPoint(cal, f, pose.angles[f], 0.4 * kDeg, p);
+      fk[f] = SolveFk(models[f], hit ? &p : nullptr);
+    }
+    EXPECT_EQ(ClassifyGestureFromFk(fk, t), name);
+  }
+  EXPECT_EQ(ClassifyGestureFromFk(std::array<DigitAngleEstimate, kNumDigits>{}, t), "open_palm");
+  EXPECT_THROW(ClassifyGestureFromFk(std::array<DigitAngleEstimate, kNumDigits>{}, GestureTemplates()), ff::Error);
+}
+
 TEST(DigitsOptionsTest, NonsenseIsRejected) {
   DigitsOptions o;
   o.laser.threshold_dn = 0;
   EXPECT_THROW(o.Check(), ff::Error);
   o = DigitsOptions();
   o.ik.lambda_led = o.ik.lambda_las = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.ik.end_depth_max = 0.1;  // below end_depth_min
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.laser.max_height_thumb_px = 0;
   EXPECT_THROW(o.Check(), ff::Error);
   DigitsEvalOptions e;
   EXPECT_THROW(e.Check(), ff::Error);  // no --out

@@ -34,7 +34,7 @@ void SegmentationOptions::Check() const {
 void LaserOptions::Check() const {
   FF_CHECK(threshold_dn >= 1 && threshold_dn <= 255, "laser: threshold_dn must be in [1, 255], got ", threshold_dn);
   FF_CHECK(min_pixels >= 1 && max_pixels >= min_pixels, "laser: need 1 <= min_pixels <= max_pixels");
-  FF_CHECK(max_height_px >= 1 && max_range_m > 0, "laser: bad blob shape / range limits");
+  FF_CHECK(max_height_px >= 1 && max_height_thumb_px >= 1 && max_range_m > 0, "laser: bad blob shape / range limits");
 }
 
 void FingertipOptions::Check() const {
@@ -42,6 +42,8 @@ void FingertipOptions::Check() const {
   FF_CHECK(min_radius_px >= 1 && max_radius_px >= min_radius_px && max_radius_px <= 16,
            "fingertips: need 1 <= min_radius_px <= max_radius_px <= 16");
   FF_CHECK(min_facing >= 0 && min_facing < 1 && max_score > 0, "fingertips: bad min_facing / max_score");
+  FF_CHECK(min_end_width_px >= 1 && check_max_score > 0 && follow_half_width_px >= 1,
+           "fingertips: bad min_end_width_px / check_max_score / follow_half_width_px");
 }
 
 void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
@@ -440,7 +442,7 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     b.count = 0;  // reset for the next frame
     if (count < options.min_pixels || count > options.max_pixels) continue;
     const int height = b.y_max - b.y_min + 1, width = b.x_max - b.x_min + 1;
-    if (height > options.max_height_px || width < 2) continue;
+    if (height > std::max(options.max_height_px, options.max_height_thumb_px) || width < 2) continue;
     const Eigen::Vector2d c(b.sx / b.sw, b.sy / b.sw);
     // Rectify the centroid, then intersect its ray with the laser plane (Fig. 7.6B).
     const Eigen::Vector2d u = UndistortPixel(K, c);
@@ -455,19 +457,26 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     const double dist = (p - laser_origin).norm();
     int digit = models != nullptr ? region : prior.region_digit[region];
     if (models != nullptr) {
-      // The pixels split merged components; the blob's 3D point decides its digit: the one
-      // whose reachable laser locus it fits best (the thumb crosses the fingers' planes).
-      double best_cost = 2 * options.max_digit_distance_m;
+      // The pixels split merged components; the blob's 3D point decides its digit: the finger
+      // whose reachable laser locus it fits best; the thumb only when no finger fits (its locus
+      // over flexion x CMC abduction is a whole surface that passes near the fingers' loci, so
+      // it would otherwise steal a curled finger's line).
+      const double max_cost = 2 * options.max_digit_distance_m;
+      double best_cost = max_cost;
       digit = -1;
-      for (int dd = 0; dd < kNumDigits; ++dd) {
+      for (int dd = sim::kIndex; dd < kNumDigits; ++dd) {
         const double cost = DigitFitCost((*models)[dd], p);
         if (cost < best_cost) {
           best_cost = cost;
           digit = dd;
         }
       }
+      if (digit < 0 && DigitFitCost((*models)[sim::kThumb], p) < max_cost) digit = sim::kThumb;
       if (digit < 0) continue;  // on no digit the calibration knows (palm, background)
     }
+    // The thumb lies diagonally across the image (and its line's pixels near the index's
+    // plane): its line may be taller than a finger's.
+    if (height > (digit == sim::kThumb ? options.max_height_thumb_px : options.max_height_px)) continue;
     if (dist < best_dist[digit]) {
       best_dist[digit] = dist;
       out[digit].valid = true;
@@ -479,7 +488,7 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
 }
 
 void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask, const Seams& seams,
-                      const SeamPrior& prior, int factor, const Intrinsics& K, double led_k,
+                      const SeamPrior& prior, const std::array<LaserPoint, kNumDigits>* laser, int factor, const Intrinsics& K, double led_k,
                       const FingertipOptions& options, FingertipScratch& sc, std::vector<Fingertip>& out) {
   out.clear();
   const int w = led_small.width(), h = led_small.height();
@@ -496,35 +505,40 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
   }
   // Depth from the inverse-square law with the radial correction of the LED beam (7.6):
   // I = k cos(theta) / D^2 on the optical axis' cone  ->  D = sqrt(k cos(theta) / I).
+  // Computed over the rows [y0, y1) and columns [x0, x1) asked for (region ends: a window).
   sc.depth.resize(w, h);
-  for (int y = 0; y < h; ++y) {
-    const float* I = led_small.row(y);
-    const uint8_t* m = mask.row(y);
-    float* D = sc.depth.row(y);
-    const Eigen::Vector3f* r = sc.rays.row(y);
-    for (int x = 0; x < w; ++x)
-      D[x] = m[x] ? std::sqrt(static_cast<float>(led_k) * r[x].z() / std::max(I[x], 0.5f)) : 0.f;
-  }
-  // Normals from adjacent pixels of the depth map.
   sc.normal.resize(w, h);
   const Eigen::Vector3f none = Eigen::Vector3f::Zero();
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      Eigen::Vector3f& n = sc.normal(x, y);
-      n = none;
-      if (x == 0 || y == 0 || x == w - 1 || y == h - 1) continue;
-      const float d = sc.depth(x, y), dl = sc.depth(x - 1, y), dr = sc.depth(x + 1, y);
-      const float du = sc.depth(x, y - 1), dd = sc.depth(x, y + 1);
-      if (d == 0 || dl == 0 || dr == 0 || du == 0 || dd == 0) continue;
-      const Eigen::Vector3f gx = dr * sc.rays(x + 1, y) - dl * sc.rays(x - 1, y);
-      const Eigen::Vector3f gy = dd * sc.rays(x, y + 1) - du * sc.rays(x, y - 1);
-      Eigen::Vector3f c = gx.cross(gy);
-      const float len = c.norm();
-      if (len <= 0) continue;
-      c /= len;
-      if (c.dot(sc.rays(x, y)) > 0) c = -c;  // face the camera
-      n = c;
+  auto depth_rows = [&](int x0, int x1, int y0, int y1) {
+    for (int y = std::max(0, y0); y < std::min(h, y1); ++y) {
+      const float* I = led_small.row(y);
+      const uint8_t* m = mask.row(y);
+      float* D = sc.depth.row(y);
+      const Eigen::Vector3f* r = sc.rays.row(y);
+      for (int x = std::max(0, x0); x < std::min(w, x1); ++x)
+        D[x] = m[x] ? std::sqrt(static_cast<float>(led_k) * r[x].z() / std::max(I[x], 0.5f)) : 0.f;
     }
+  };
+  // Normals from adjacent pixels of the depth map.
+  auto normal_rows = [&](int x0, int x1, int y0, int y1) {
+    for (int y = std::max(0, y0); y < std::min(h, y1); ++y)
+      for (int x = std::max(0, x0); x < std::min(w, x1); ++x) {
+        Eigen::Vector3f& n = sc.normal(x, y);
+        n = none;
+        if (x == 0 || y == 0 || x == w - 1 || y == h - 1) continue;
+        const float d = sc.depth(x, y), dl = sc.depth(x - 1, y), dr = sc.depth(x + 1, y);
+        const float du = sc.depth(x, y - 1), dd = sc.depth(x, y + 1);
+        if (d == 0 || dl == 0 || dr == 0 || du == 0 || dd == 0) continue;
+        const Eigen::Vector3f gx = dr * sc.rays(x + 1, y) - dl * sc.rays(x - 1, y);
+        const Eigen::Vector3f gy = dd * sc.rays(x, y + 1) - du * sc.rays(x, y - 1);
+        Eigen::Vector3f c = gx.cross(gy);
+        const float len = c.norm();
+        if (len <= 0) continue;
+        c /= len;
+        if (c.dot(sc.rays(x, y)) > 0) c = -c;  // face the camera
+        n = c;
+      }
+  };
   // Template matching: a hemisphere's normals, radius from the fingertip size at the peak's depth.
   // Templates: a sphere of apparent radius Rs (any size: only Rs and f matter) rendered through
   // the same LED-depth and normal steps; the disc covers its inner 3/4 (the silhouette ring has
@@ -592,6 +606,97 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
       }
     return count ? sum / count : 4.0;
   };
+  if (options.region_ends) {
+    // Per finger region, the first row from the top with enough hand pixels: the fingertip's
+    // silhouette; the fingertip centre lies one apparent radius below it (radius from the
+    // region's width just below the end).
+    std::array<int, kNumDigits> top;
+    top.fill(-1);
+    int open = 0;
+    for (int r = 0; r < kNumDigits; ++r) open += prior.region_digit[r] != sim::kThumb;
+    std::array<int, kNumDigits> count{};
+    auto region_span = [&](int y, int r, int& x_lo, int& x_hi) {
+      int n = 0;
+      x_lo = w;
+      x_hi = -1;
+      const uint8_t* m = mask.row(y);
+      for (int x = 0; x < w; ++x)
+        if (m[x] && seams.Region(static_cast<float>(x), y) == r) {
+          ++n;
+          x_lo = std::min(x_lo, x);
+          x_hi = std::max(x_hi, x);
+        }
+      return n;
+    };
+    for (int y = 1; y < h - 1 && open > 0; ++y) {
+      count.fill(0);
+      const uint8_t* m = mask.row(y);
+      for (int x = 0; x < w; ++x)
+        if (m[x]) ++count[seams.Region(static_cast<float>(x), y)];
+      for (int r = 0; r < kNumDigits; ++r)
+        if (top[r] < 0 && prior.region_digit[r] != sim::kThumb && count[r] >= options.min_end_width_px) {
+          top[r] = y;
+          --open;
+        }
+    }
+    for (int r = 0; r < kNumDigits; ++r) {
+      const int digit = prior.region_digit[r];
+      double end_x = 0;
+      const LaserPoint* lp = laser != nullptr && digit != sim::kThumb && (*laser)[digit].valid ? &(*laser)[digit] : nullptr;
+      if (lp != nullptr) {
+        // Follow the finger up from its laser line: per row, the centre of the hand pixels
+        // within follow_half_width_px of the row below's centre, until none are left.
+        double x = SmallFromFull(lp->centroid_px.x(), factor);
+        int y = std::clamp(static_cast<int>(std::lround(SmallFromFull(lp->centroid_px.y(), factor))), 1, h - 2);
+        int last = -1;
+        const int W = options.follow_half_width_px;
+        for (; y >= 1; --y) {
+          const uint8_t* m = mask.row(y);
+          const int x0 = std::max(0, static_cast<int>(std::lround(x)) - W);
+          const int x1 = std::min(w - 1, static_cast<int>(std::lround(x)) + W);
+          int n = 0, sum = 0;
+          for (int xx = x0; xx <= x1; ++xx)
+            if (m[xx]) {
+              ++n;
+              sum += xx;
+            }
+          if (n < options.min_end_width_px) break;
+          x = static_cast<double>(sum) / n;
+          last = y;
+        }
+        if (last < 0) continue;
+        top[r] = last;
+        end_x = x;
+      } else {
+        if (top[r] < 0) continue;
+        // The end point: the middle of the region's top row (its upper edge), reported as is;
+        // IK compares it with the top of the model's fingertip sphere.
+        int lo = 0, hi = 0;
+        if (region_span(top[r], r, lo, hi) == 0) continue;
+        end_x = 0.5 * (lo + hi);
+      }
+      // The template check is taken a little below the end, inside the fingertip.
+      const int cx = static_cast<int>(std::lround(end_x));
+      const int cy = std::min(h - 2, top[r] + options.min_radius_px);
+      const int win = options.max_radius_px + 2;
+      depth_rows(cx - win - 1, cx + win + 2, cy - win - 1, cy + win + 2);
+      normal_rows(cx - win, cx + win + 1, cy - win, cy + win + 1);
+      if (sc.depth(cx, cy) <= 0) continue;
+      const double score = score_at(cx, cy);
+      if (!(score <= options.check_max_score)) continue;
+      Fingertip t;
+      t.valid = true;
+      t.region_end = true;
+      t.score = score;
+      t.peak_px = Eigen::Vector2d(FullFromSmall(end_x, factor), FullFromSmall(top[r], factor) - 0.5 * factor);
+      t.depth_m = sc.depth(cx, cy);
+      t.region_digit = prior.region_digit[r];
+      out.push_back(t);
+    }
+    return;
+  }
+  depth_rows(0, w, 0, h);
+  normal_rows(0, w, 0, h);
   // Scores at every other pixel facing the camera, then peaks by non-maximum suppression,
   // each refined on the full downsampled grid around it.
   const float inf = std::numeric_limits<float>::infinity();

@@ -10,10 +10,12 @@
 //      where no valley was found, through the gap the calibration predicts.
 //   5. DetectLaserPoints: binarise, connected components over row runs, components split at
 //      the seams, filtered by size and shape, centroid ray intersected with the laser plane.
-//   6. DetectFingertips: depth from inverse-square fall-off with the radial correction
-//      D = sqrt(k / I) / cos(atan(r / f)), normals from that depth map, and fingertip peaks by
-//      template matching (squared distance) against a synthetic fingertip: the normals the same
-//      steps give for a Lambertian sphere of the apparent fingertip size.
+//   6. DetectFingertips: one candidate per finger, its end (followed up the hand mask from its
+//      laser line, else its seam region's top), checked by the thesis' template: depth from
+//      inverse-square fall-off with the radial correction D = sqrt(k / I) / cos(atan(r / f)),
+//      normals from that depth map, matched (squared distance) against a synthetic fingertip,
+//      the normals the same steps give for a Lambertian sphere of the apparent fingertip size.
+//      The thesis' whole-image template search remains as an option.
 // Rectification (7.4) is done on the features: the laser centroids and fingertip peaks are
 // undistorted with the calibrated intrinsics (identical to rectifying the image for point
 // features, and 1000x cheaper than remapping two full frames).
@@ -98,6 +100,7 @@ struct LaserOptions {
   int min_pixels = 6;           // smallest laser blob on a digit
   int max_pixels = 4000;        // larger blobs are not a laser line on a finger
   int max_height_px = 60;       // a blob on a finger is an elongated ellipse, not tall
+  int max_height_thumb_px = 160;  // the thumb's line runs diagonally down the image: taller
   double max_range_m = 0.30;    // triangulated points farther than this are rejected
   // A laser pixel belongs to the digit whose principal plane (or, thumb, laser locus) is nearest
   // to its 3D point on the laser plane, if within this, metres.
@@ -145,14 +148,29 @@ struct FingertipOptions {
   double max_score = 0.35;           // mean squared normal difference accepted as a fingertip
   int max_candidates = 10;           // peaks kept (non-maximum suppressed), best first
   int suppression_px = 3;            // peaks closer than this (downsampled px) suppress each other
+  // Region ends (default): one candidate per finger region (between the seams), the end of the
+  // hand region farthest along the finger (image up: the fingers point away from the wrist), the
+  // template score there as the check. false: the thesis' template search over the whole hand
+  // (slower; on these renders it finds true fingertips in 1-6 % of frames, docs/digits.md).
+  bool region_ends = true;
+  int min_end_width_px = 2;          // a region's end row needs this many hand pixels (noise)
+  int follow_half_width_px = 4;      // following a finger up: hand pixels within this of its
+                                     // last row's centre continue it, downsampled px
+  double check_max_score = 2.5;      // region end rejected when its template score is above this
+                                     // (loose: on these renders true ends score 0.25-1.6, the
+                                     // thumb crossing a region's top 1.5-1.9)
   void Check() const;
 };
 
-/// A detected fingertip peak (whose digit it is, IK decides: kinematics.h SolveIk).
+/// A detected fingertip peak. Region ends belong to their region's digit; template peaks to
+/// none (IK decides: kinematics.h SolveIk).
 struct Fingertip {
   bool valid = false;
-  int region_digit = -1;  // the digit of the seam region it lies in (for overlays)
-  Eigen::Vector2d peak_px = Eigen::Vector2d::Zero();  // distorted image, full resolution
+  int region_digit = -1;  // the digit of the seam region it lies in
+  bool region_end = false;  // found as a region end (tied to region_digit)
+  // Distorted image, full resolution: the template peak, or for a region end the upper edge of
+  // the fingertip's silhouette (the end point, not the centre).
+  Eigen::Vector2d peak_px = Eigen::Vector2d::Zero();
   double depth_m = 0;                                 // coarse LED depth at the peak
   double score = 0;
 };
@@ -170,9 +188,14 @@ struct FingertipScratch {
   double templates_f = 0;
 };
 
-/// 6. Fingertip peaks (best first, at most options.max_candidates) from the downsampled LED image.
+/// 6. Fingertips from the downsampled LED image: region ends (one per finger region whose end
+/// passes the template check), or with options.region_ends = false template peaks (best first,
+/// at most options.max_candidates).
+/// With `laser` (may be null), a finger whose laser line was found is followed from its laser
+/// centroid up the hand mask to its end (robust where the seams drift above the fingertips);
+/// the others use their seam region's top.
 void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask, const Seams& seams,
-                      const SeamPrior& prior, int factor, const Intrinsics& intrinsics, double led_k_dn_m2,
+                      const SeamPrior& prior, const std::array<LaserPoint, kNumDigits>* laser, int factor, const Intrinsics& intrinsics, double led_k_dn_m2,
                       const FingertipOptions& options, FingertipScratch& scratch, std::vector<Fingertip>& out);
 
 /// Undistorts a full-resolution distorted pixel into the pinhole image of the same intrinsics.

@@ -113,6 +113,9 @@ void IkOptions::Check() const {
   FF_CHECK(coarse_step_rad > 0 && refine_min_step_rad > 0 && refine_min_step_rad < coarse_step_rad,
            "ik: need 0 < refine_min_step_rad < coarse_step_rad");
   FF_CHECK(max_abd_rad >= 0 && max_abd_rad < M_PI / 2, "ik: max_abd_rad must be in [0, 90) deg");
+  FF_CHECK(lambda_dip_prior >= 0 && std::isfinite(lambda_dip_prior), "ik: lambda_dip_prior must be >= 0");
+  FF_CHECK(end_depth_min > 0 && end_depth_max > end_depth_min, "ik: need 0 < end_depth_min < end_depth_max");
+  FF_CHECK(lambda_curl >= 0 && std::isfinite(lambda_curl), "ik: lambda_curl must be >= 0");
 }
 
 std::array<double, 4> DigitAngles(int finger, double a, double b, double abd) {
@@ -185,6 +188,13 @@ Eigen::Vector3f FingerModel::TipAt(double a, double b) const {
               Lerp(tip[(ia + 1) * nb + ib], tip[(ia + 1) * nb + ib + 1], tb), ta);
 }
 
+Eigen::Vector3d FingerModel::TipAtDip(double a, double b, double dip) const {
+  const double t[3] = {a, a + b, a + b + dip};
+  Eigen::Vector3d p = pivot;
+  for (int k = 0; k < 3; ++k) p += len[k] * (std::cos(t[k]) * dir0 + std::sin(t[k]) * dir90);
+  return p;
+}
+
 Eigen::Vector3d ApplyAbduction(const FingerModel& model, const Eigen::Vector3d& p, double abd) {
   if (abd == 0) return p;
   return model.pivot + Eigen::AngleAxisd(abd, model.abd_axis) * (p - model.pivot);
@@ -232,6 +242,21 @@ std::array<FingerModel, sim::kNumFingers> BuildFingerModels(const DigitsCalibrat
       m.abd_axis = z_cam;
     }
     m.lateral_normal = m.abd_axis.cross(rest.tip_center - m.pivot).normalized();
+    m.tip_radius = sim::FingertipRadius(cal.shape, f);
+    if (!thumb) {
+      // The planar chain (TipAtDip): bone directions at 0 and 90 deg of flexion, segment lengths.
+      const DigitGeometry bent = Geometry(cal, f, DigitAngles(f, M_PI / 2, 0, 0));
+      const std::size_t ns = rest.segments.size();
+      FF_CHECK(ns >= 3, "digits model: finger ", f, " has ", ns, " segments, expected >= 3");
+      const double total = (rest.tip_center - m.pivot).norm();
+      m.dir0 = (rest.tip_center - m.pivot) / total;
+      m.dir90 = (bent.tip_center - m.pivot).normalized();
+      for (int k = 0; k < 3; ++k) m.len[k] = (rest.segments[ns - 3 + k].b - rest.segments[ns - 3 + k].a).norm();
+      // The chain must reproduce the sphere-traced geometry (a wrong hand.h convention would not).
+      const std::array<double, 4> test = {0.5, 0, 0.7, 0.3};
+      const double err = (m.TipAtDip(0.5, 0.7, 0.3) - Geometry(cal, f, test).tip_center).norm();
+      FF_CHECK(err < 1e-6, "digits model: finger ", f, " planar chain off by ", err * 1000, " mm");
+    }
     // FK curve (natural flex) and the cubic of Eq. 7.1.
     const double s_max = thumb ? m.a_max : m.b_max;
     std::vector<double> ds, pips;
@@ -333,18 +358,31 @@ double DigitFitCost(const FingerModel& m, const Eigen::Vector3d& p) {
 }
 
 double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
-                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& o) {
+                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& o,
+                double dip) {
   double e = 0;
+  const bool free_dip = dip >= 0 && m.finger != sim::kThumb;
   {
     // Eq. 7.2: reprojection of the fingertip onto the nearest fingertip peak, truncated (the
     // peak may be another digit's, or this digit's tip may be hidden).
-    const Eigen::Vector3d tip = ApplyAbduction(m, m.TipAt(a, b).cast<double>(), abd);
+    const Eigen::Vector3d tip =
+        ApplyAbduction(m, free_dip ? m.TipAtDip(a, b, dip) : m.TipAt(a, b).cast<double>(), abd);
     double r2 = o.led_outlier_px * o.led_outlier_px;
     if (tip.z() > 1e-3) {
       const Eigen::Vector2d px(K.fx * tip.x() / tip.z() + K.cx, K.fy * tip.y() / tip.z() + K.cy);
       const double dist = tip.norm();
-      for (const Eigen::Vector3d& t : tips)
-        if (std::abs(t.z() - dist) <= o.led_depth_tolerance * dist) r2 = std::min(r2, (px - t.head<2>()).squaredNorm());
+      // The top of the fingertip sphere's image (the silhouette's upper edge), for region ends.
+      const Eigen::Vector2d top(px.x(), px.y() - K.fy * m.tip_radius / tip.z());
+      for (const Eigen::Vector3d& t : tips) {
+        if (t.z() < 0) {
+          // LED depth at a silhouette reads too far (grazing skin is dark): a one-sided band.
+          const double led = -t.z();
+          if (dist >= o.end_depth_min * led && dist <= o.end_depth_max * led)
+            r2 = std::min(r2, (top - t.head<2>()).squaredNorm());
+        }
+        else if (std::abs(t.z() - dist) <= o.led_depth_tolerance * dist)
+          r2 = std::min(r2, (px - t.head<2>()).squaredNorm());
+      }
     }
     e += o.lambda_led * r2 / (o.sigma_led_px * o.sigma_led_px);
   }
@@ -369,6 +407,14 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
   if (m.finger != sim::kThumb) {
     const double dev = (a - kMcpPerPip * b) / kDeg;
     e += o.lambda_coupling * dev * dev / 100.0;
+  }
+  if (free_dip) {
+    const double dev = (dip - kDipPerPip * b) / kDeg;
+    e += o.lambda_dip_prior * dev * dev / 100.0;
+    // The fingertip image point is met twice (a mildly flexed finger, or one curled back
+    // nearer the camera); the prior prefers the less curled one.
+    const double curl = (b + dip) / (100.0 * kDeg);
+    e += o.lambda_curl * curl * curl;
   }
   return e;
 }
@@ -438,6 +484,50 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
     }
   }
   out.valid = true;
+  // DIP free when the optimum explains a fingertip (its E_led is below the truncation).
+  if (o.fit_dip && !thumb && !tips.empty()) {
+    const double e_led_cap = o.lambda_led * (o.led_outlier_px * o.led_outlier_px) / (o.sigma_led_px * o.sigma_led_px);
+    IkOptions no_led = o;
+    no_led.lambda_led = 0;
+    const double e_rest = IkEnergy(m, K, laser_obs, tips, out.a, out.b, out.abd, no_led);
+    if (out.energy - e_rest < 0.999 * e_led_cap) {
+      const sim::JointLimits& limits = sim::DefaultJointLimits();
+      const double dip_min = limits[m.finger][3][0], dip_max = limits[m.finger][3][1];
+      double a = out.a, b = out.b, abd = out.abd, dip = std::clamp(kDipPerPip * out.b, dip_min, dip_max);
+      double e = IkEnergy(m, K, laser_obs, tips, a, b, abd, o, dip);
+      double step = 0.5 * o.coarse_step_rad;
+      // Pattern search over (a, b, abd, dip), with the diagonals of the valleys the fingertip
+      // and the laser leave: b against dip (the tip's image point) and a against b.
+      static constexpr double kDirs[12][4] = {{1, 0, 0, 0},  {-1, 0, 0, 0}, {0, 1, 0, 0},  {0, -1, 0, 0},
+                                              {0, 0, 1, 0},  {0, 0, -1, 0}, {0, 0, 0, 1},  {0, 0, 0, -1},
+                                              {0, 1, 0, -1}, {0, -1, 0, 1}, {1, -1, 0, 0}, {-1, 1, 0, 0}};
+      while (step >= o.refine_min_step_rad) {
+        bool moved = false;
+        for (const auto& d : kDirs) {
+          const double na = std::clamp(a + d[0] * step, m.a_min, m.a_max);
+          const double nb = std::clamp(b + d[1] * step, m.b_min, m.b_max);
+          const double nabd = std::clamp(abd + d[2] * step, -o.max_abd_rad, o.max_abd_rad);
+          const double ndip = std::clamp(dip + d[3] * step, dip_min, dip_max);
+          const double ne = IkEnergy(m, K, laser_obs, tips, na, nb, nabd, o, ndip);
+          if (ne < e) {
+            a = na;
+            b = nb;
+            abd = nabd;
+            dip = ndip;
+            e = ne;
+            moved = true;
+          }
+        }
+        if (!moved) step *= 0.5;
+      }
+      out.a = a;
+      out.b = b;
+      out.abd = abd;
+      out.dip = dip;
+      out.dip_free = true;
+      out.energy = e;
+    }
+  }
   return out;
 }
 

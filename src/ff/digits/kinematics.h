@@ -74,9 +74,18 @@ struct FingerModel {
   // (through `pivot`); a laser point's distance to it is its lateral deviation (7.5).
   Eigen::Vector3d lateral_normal = Eigen::Vector3d::UnitX();
 
+  // The finger as a planar chain at zero abduction (index..pinky; unused for the thumb): the
+  // fingertip sphere centre is pivot + sum_k len[k] (cos t_k dir0 + sin t_k dir90) with
+  // t = a, a + b, a + b + dip (hand.h: MCP, PIP and DIP flex about one axis).
+  Eigen::Vector3d dir0 = Eigen::Vector3d::Zero(), dir90 = Eigen::Vector3d::Zero();  // unit, camera frame
+  std::array<double, 3> len{};  // proximal, middle, distal (to the fingertip sphere centre), metres
+  double tip_radius = 0;        // fingertip sphere radius, metres
+
   /// Bilinear lookups at (a, b) (clamped to the grid). Laser returns false on a miss.
   bool LaserAt(double a, double b, Eigen::Vector3f& p) const;
   Eigen::Vector3f TipAt(double a, double b) const;
+  /// The fingertip centre with DIP free (fingers), zero abduction, camera frame.
+  Eigen::Vector3d TipAtDip(double a, double b, double dip) const;
 };
 
 /// Options for building the models.
@@ -100,6 +109,8 @@ bool ModelLaserPoint(const DigitsCalibration& calibration, int finger, const std
 /// Result for one digit.
 struct DigitAngleEstimate {
   double a = 0, b = 0, abd = 0;  // parameters (see above)
+  bool dip_free = false;         // true: DIP was fitted (a fingertip was seen), else 0.84 b
+  double dip = 0;                // the fitted DIP (when dip_free), radians
   bool valid = false;            // false: nothing observed, angles are the extended default
   double energy = 0;             // IK energy at the optimum (0 for FK)
 };
@@ -123,6 +134,17 @@ struct IkOptions {
   double coarse_step_rad = 7.5 * M_PI / 180.0;  // coarse grid (the thesis' brute force, coarser)
   double refine_min_step_rad = 0.1 * M_PI / 180.0;  // pattern search stops below this step
   double max_abd_rad = 25.0 * M_PI / 180.0;
+  // DIP as a third unknown when the optimum matches a fingertip (E_led not truncated): the
+  // fingertip pins the distal phalanx that the laser alone cannot see. A weak prior toward the
+  // coupling, per (10 deg)^2 of DIP - 0.84 PIP, keeps it defined where the fit is flat.
+  // A region end serves a model fingertip whose distance is within [min, max] x its LED depth
+  // (rejects the curled-back solution that meets the same image point much nearer).
+  double end_depth_min = 0.5, end_depth_max = 1.15;
+  bool fit_dip = true;
+  double lambda_dip_prior = 0.05;
+  // With DIP free, the fingertip image point is met by two poses (mildly flexed, or curled back
+  // nearer the camera); a prior per (100 deg)^2 of PIP + DIP prefers the less curled one.
+  double lambda_curl = 1.5;
   void Check() const;
 };
 
@@ -130,14 +152,20 @@ struct IkOptions {
 /// pixels (may be null), warm start from the previous frame (may be null).
 /// `tips` are fingertip candidates (u, v in undistorted pixels, coarse LED distance in metres;
 /// any digit): E_led uses the one nearest to the model's fingertip among those whose LED
-/// distance agrees with the model's (the LED image does not say whose fingertip a peak is).
+/// distance agrees with the model's (the LED image does not say whose fingertip a peak is);
+/// a distance < 0 marks a region end at LED distance -z: the upper edge of the fingertip's
+/// silhouette, compared with the top of the model's fingertip sphere in the image; the LED depth
+/// at a grazing silhouette reads 10-60 % too far, so its check is a one-sided band
+/// (IkOptions::end_depth_min .. end_depth_max).
 DigitAngleEstimate SolveIk(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
                            const std::vector<Eigen::Vector3d>& tips, const DigitAngleEstimate* previous,
                            const IkOptions& options);
 
-/// Energy of Eq. 7.5 at (a, b, abd); exposed for tests.
+/// Energy of Eq. 7.5 at (a, b, abd) with DIP = 0.84 b, or (dip >= 0, fingers) with that DIP;
+/// exposed for tests.
 double IkEnergy(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
-                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& options);
+                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& options,
+                double dip = -1);
 
 /// How far a 3D point (camera frame) lies from what the digit can reach with the laser: for
 /// fingers the distance to the principal plane, for the thumb to the nearest tabulated laser

@@ -55,6 +55,49 @@ std::string ClassifyGesture(const sim::HandPose& pose) {
   return GestureNames()[arg];
 }
 
+namespace {
+double FkFlexion(const DigitAngleEstimate& e, int digit) {
+  if (!e.valid) return 0.0;  // no laser: FK reads it as extended
+  return digit == sim::kThumb ? e.a : e.b;
+}
+}  // namespace
+
+GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
+                                       const std::array<FingerModel, sim::kNumFingers>& models,
+                                       const FingerModelOptions& options) {
+  GestureTemplates t;
+  for (const auto& name : GestureNames()) {
+    const sim::HandPose pose = sim::NamedPosture(name);
+    std::array<double, sim::kNumFingers> flex{};
+    for (int f = 0; f < sim::kNumFingers; ++f) {
+      Eigen::Vector3d p;
+      const bool hit = ModelLaserPoint(calibration, f, pose.angles[f], options.laser_ray_step_rad, p);
+      flex[f] = FkFlexion(SolveFk(models[f], hit ? &p : nullptr), f);
+    }
+    t.flexion.push_back(flex);
+  }
+  return t;
+}
+
+std::string ClassifyGestureFromFk(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk,
+                                  const GestureTemplates& templates) {
+  FF_CHECK(templates.flexion.size() == GestureNames().size(), "gestures: templates do not match GestureNames()");
+  double best = std::numeric_limits<double>::infinity();
+  std::size_t arg = 0;
+  for (std::size_t k = 0; k < templates.flexion.size(); ++k) {
+    double d = 0;
+    for (int f = 0; f < sim::kNumFingers; ++f) {
+      const double diff = FkFlexion(fk[f], f) - templates.flexion[k][f];
+      d += (f == sim::kThumb ? 0.1 : 1.0) * diff * diff;
+    }
+    if (d < best) {
+      best = d;
+      arg = k;
+    }
+  }
+  return GestureNames()[arg];
+}
+
 double PinchAmount(const sim::HandJoints& joints, const GestureOptions& o) {
   const auto tips = joints.fingertips();
   const double d = (tips[sim::kThumb] - tips[sim::kIndex]).norm();
@@ -63,7 +106,10 @@ double PinchAmount(const sim::HandJoints& joints, const GestureOptions& o) {
 
 sim::HandPose PoseFromEstimates(const std::array<DigitAngleEstimate, kNumDigits>& e) {
   sim::HandPose pose;
-  for (int f = 0; f < kNumDigits; ++f) pose.angles[f] = DigitAngles(f, e[f].a, e[f].b, e[f].abd);
+  for (int f = 0; f < kNumDigits; ++f) {
+    pose.angles[f] = DigitAngles(f, e[f].a, e[f].b, e[f].abd);
+    if (e[f].dip_free && f != sim::kThumb) pose.angles[f][3] = e[f].dip;
+  }
   sim::ClampToLimits(pose);
   return pose;
 }
@@ -80,6 +126,7 @@ DigitsPipeline::DigitsPipeline(const DigitsCalibration& calibration, const Digit
            "digits: image size ", calibration_.intrinsics.width, "x", calibration_.intrinsics.height,
            " not divisible by the segmentation factor ", f);
   prior_ = PredictSeams(models_, calibration_.intrinsics, f);
+  gestures_ = BuildGestureTemplates(calibration_, models_, options_.models);
 }
 
 const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
@@ -98,12 +145,19 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
   DetectLaserPoints(laser_, r.seams, prior_, factor, K, calibration_.laser_plane, calibration_.laser_origin_cam,
                     &models_, options_.laser, laser_scratch_, r.laser);
   // 6. Fingertips from the LED image.
-  DetectFingertips(led_small_, mask_, r.seams, prior_, factor, K, calibration_.led_k_dn_m2, options_.fingertips,
+  DetectFingertips(led_small_, mask_, r.seams, prior_, &r.laser, factor, K, calibration_.led_k_dn_m2, options_.fingertips,
                    tip_scratch_, r.tips);
   r.tips_undistorted.clear();
+  for (auto& c : digit_tips_) c.clear();
   for (const Fingertip& t : r.tips) {
     const Eigen::Vector2d u = UndistortPixel(K, t.peak_px);
     r.tips_undistorted.emplace_back(u.x(), u.y(), t.depth_m);
+    // A region end is its region's digit's fingertip (marked by a negative LED depth: it is
+    // checked one-sidedly, the silhouette is seen at grazing angles); a template peak may be
+    // anyone's.
+    for (int d = 0; d < kNumDigits; ++d)
+      if (!t.region_end || t.region_digit == d)
+        digit_tips_[d].emplace_back(u.x(), u.y(), t.region_end ? -t.depth_m : t.depth_m);
   }
   // 5 + 7. FK and IK per digit.
   for (int d = 0; d < kNumDigits; ++d) {
@@ -111,7 +165,7 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
     r.fk[d] = SolveFk(models_[d], las);
     const bool warm = options_.warm_start && have_previous_;
     const DigitAngleEstimate prev = r.ik[d];
-    r.ik[d] = SolveIk(models_[d], pinhole_, las, r.tips_undistorted, warm ? &prev : nullptr, options_.ik);
+    r.ik[d] = SolveIk(models_[d], pinhole_, las, digit_tips_[d], warm ? &prev : nullptr, options_.ik);
   }
   have_previous_ = true;
   // 8. Pose, skeleton, gestures.
@@ -122,7 +176,7 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
   r.joints = sim::ForwardKinematics(calibration_.shape, r.ik_pose);  // wrist frame
   r.ik_pose.world_from_hand = world_from_hand;
   r.fk_pose.world_from_hand = world_from_hand;
-  r.gesture = ClassifyGesture(r.ik_pose);
+  r.gesture = ClassifyGestureFromFk(r.fk, gestures_);
   r.ik_pose.posture = r.gesture;
   r.pinch = PinchAmount(r.joints, options_.gestures);
   return r;

@@ -43,6 +43,22 @@ struct GestureOptions {
 
 /// Nearest gesture template (the named postures' joint angles) in flexion-angle space.
 std::string ClassifyGesture(const sim::HandPose& pose);
+/// Gesture templates in the estimator's own space: each named posture's model laser point per
+/// digit (the calibrated geometry) passed through FK, kept as the FK flexion parameter (fingers:
+/// PIP, thumb: shared flexion; a miss reads as extended, as it does for an observation). The
+/// named postures do not follow FK's natural-flex coupling (MCP / PIP 0.8-1.0, DIP / PIP 0.6-0.7
+/// against 0.54 / 0.84), so their angles and the estimated angles differ systematically; in this
+/// space the bias cancels.
+struct GestureTemplates {
+  std::vector<std::array<double, sim::kNumFingers>> flexion;  // per GestureNames() entry, radians
+};
+GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
+                                       const std::array<FingerModel, sim::kNumFingers>& models,
+                                       const FingerModelOptions& options);
+/// Nearest template (weighted squared flexion differences; the thumb, whose line is often out of
+/// sight, weighs little) to the per-digit FK estimates of one frame.
+std::string ClassifyGestureFromFk(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk,
+                                  const GestureTemplates& templates);
 /// Continuous pinch in [0, 1] from the thumb / index fingertip distance of the posed skeleton.
 double PinchAmount(const sim::HandJoints& joints, const GestureOptions& options);
 
@@ -68,7 +84,7 @@ struct DigitsResult {
   std::array<DigitAngleEstimate, kNumDigits> ik, fk;
   std::vector<Valley> valleys;
   Seams seams;
-  std::string gesture;
+  std::string gesture;  // from the FK estimates (ClassifyGestureFromFk)
   double pinch = 0;
   Eigen::Quaterniond world_from_forearm = Eigen::Quaterniond::Identity();
 };
@@ -96,11 +112,13 @@ class DigitsPipeline {
   Intrinsics pinhole_;  // calibrated intrinsics without distortion (features are rectified)
   std::array<FingerModel, kNumDigits> models_;
   SeamPrior prior_;
+  GestureTemplates gestures_;
   // Reused buffers.
   Image<uint8_t> laser_, led_, mask_;
   Image<float> led_small_, sobel_;
   LaserScratch laser_scratch_;
   FingertipScratch tip_scratch_;
+  std::array<std::vector<Eigen::Vector3d>, kNumDigits> digit_tips_;  // IK's candidates per digit
   DigitsResult result_;
   bool have_previous_ = false;
 };
