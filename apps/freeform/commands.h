@@ -13,6 +13,7 @@ void AddSimCommand(CLI::App& app);       // freeform sim render             (cmd
 void AddTouchEvalCommand(CLI::App& app); // freeform eval touch             (cmd_interact.cc)
 void AddDigitsCommand(CLI::App& app);    // freeform digits run|eval        (cmd_digits.cc)
 void AddRetroDepthCommand(CLI::App& app);  // freeform retrodepth eval     (cmd_retrodepth.cc)
+void AddRetroDepthRunCommand(CLI::App& group);  // freeform retrodepth run (cmd_retrodepth_run.cc)
 
 /// The `eval` subcommand group (created on first call, requires one subcommand); later work
 /// adds `eval touch` etc. to it. AddEvalCommand adds `eval trajectory`.   (cmd_eval.cc)

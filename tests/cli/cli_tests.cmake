@@ -146,6 +146,28 @@ ff_cli_test(retrodepth_eval_bad_repeats ARGS "retrodepth|eval|--speed-repeats|0|
             STDERR "${E}--speed-repeats must be >= 1, got 0" NO_FILE ${S}/rd_rep)
 ff_cli_test(retrodepth_eval_out_is_file ARGS "retrodepth|eval|--trials|1|--out|${S}/traj/gt.txt"
             STDERR "${E}.*traj/gt.txt: exists and is not a directory" NO_FILE ${S}/traj/gt.txt/summary.json)
+ff_cli_test(retrodepth_eval_missing_poses ARGS "retrodepth|eval|--poses|${S}/no_poses.json|--out|${S}/rd_poses"
+            STDERR "${E}.*no_poses.json" NO_FILE ${S}/rd_poses)
+ff_cli_test(retrodepth_eval_bad_poses ARGS "retrodepth|eval|--poses|${S}/traj/gt.txt|--out|${S}/rd_bad_poses"
+            STDERR "${E}.*traj/gt.txt" NO_FILE ${S}/rd_bad_poses)
+ff_cli_test(retrodepth_eval_missing_forest ARGS "retrodepth|eval|--forest|${S}/no_forest.json|--out|${S}/rd_forest_eval"
+            STDERR "${E}.*no_forest.json" NO_FILE ${S}/rd_forest_eval)
+ff_cli_test(retrodepth_train_bad_poses_per_state ARGS "retrodepth|train|--poses-per-state|0|--out|${S}/rd_forest0.json"
+            STDERR "${E}--poses-per-state must be >= 1, got 0" NO_FILE ${S}/rd_forest0.json)
+ff_cli_test(retrodepth_train_no_folder ARGS "retrodepth|train|--out|${S}/no_dir/forest.json"
+            STDERR "${E}.*no_dir/forest.json: folder .* does not exist" NO_FILE ${S}/no_dir/forest.json)
+ff_cli_test(retrodepth_train_small ARGS "retrodepth|train|--poses-per-state|2|--seed|5|--out|${S}/rd_forest.json"
+            RC 0 STDOUT "\"training_contours\": 16")
+ff_cli_test(retrodepth_run_missing_input ARGS "retrodepth|run|--input|${S}/no_pairs|--out|${S}/rd_run_nope"
+            STDERR "${E}.*no_pairs: not a folder of stereo pairs" NO_FILE ${S}/rd_run_nope)
+ff_cli_test(retrodepth_run_no_calibration ARGS "retrodepth|run|--input|${S}/traj|--out|${S}/rd_run_nocal"
+            STDERR "${E}.*traj/calibration.json: missing" NO_FILE ${S}/rd_run_nocal)
+ff_cli_test(retrodepth_run_bad_key ARGS "retrodepth|run|--input|sim:retrodepth?colour=1|--out|${S}/rd_run_key"
+            STDERR "${E}.*unknown key 'colour'" NO_FILE ${S}/rd_run_key)
+ff_cli_test(retrodepth_run_bad_overlay ARGS "retrodepth|run|--input|sim:retrodepth|--overlay-every|-1|--out|${S}/rd_run_ov"
+            STDERR "${E}--overlay-every must be >= 0, got -1" NO_FILE ${S}/rd_run_ov)
+ff_cli_test(retrodepth_run_small ARGS "retrodepth|run|--input|sim:retrodepth?frames=2&views=10|--overlay-every|1|--out|${S}/rd_run_ok"
+            RC 0 STDOUT "\"overlays\": 2")
 
 # interaction layer (fuse --interact, eval touch): bad input fails with one line and writes
 # nothing; a short interactive run on the simulator succeeds

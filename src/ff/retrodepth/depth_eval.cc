@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <random>
 
@@ -13,6 +14,7 @@
 #include "ff/io/atomic_file.h"
 #include "ff/io/json.h"
 #include "ff/io/png.h"
+#include "ff/retrodepth/user_tasks.h"
 #include "ff/sim/hand.h"
 #include "ff/sim/hand_sequence.h"
 #include "ff/sim/raycast.h"
@@ -161,7 +163,45 @@ HandEvalOptions HandsOf(const DepthEvalOptions& options) {
   hands.train.placement.hand_distance_m = options.hand_distance_m;
   return hands;
 }
+
+// A file about to be written: not a folder, in a folder that exists.
+void CheckOutputFile(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  FF_CHECK(!fs::is_directory(path, ec), path, ": is a directory");
+  const fs::path parent = fs::path(path).parent_path();
+  FF_CHECK(parent.empty() || fs::is_directory(parent, ec), path, ": folder ", parent.string(),
+           " does not exist");
+}
 }  // namespace
+
+nlohmann::json RunRetroDepthTrain(const std::string& out_path, const DepthEvalOptions& options) {
+  options.Check();
+  FF_CHECK(!out_path.empty(), "retrodepth train: no output path");
+  const HandEvalOptions hands = HandsOf(options);
+  hands.Check();
+  CheckOutputFile(out_path);  // before the minute of training
+  const sim::IrStereoRig rig(options.sensor);
+  const StereoCalibration calibration = CalibrateSimulatedRig(rig, options.board);
+  int contours = 0;
+  double generate_s = 0, train_s = 0;
+  const HandClassifier classifier = TrainHandClassifier(hands.train, hands.classifier, calibration,
+                                                        &contours, &generate_s, &train_s);
+  classifier.Save(out_path);
+  int nodes = 0;
+  for (const forest::Tree& t : classifier.forest().trees()) {
+    nodes += static_cast<int>(t.nodes.size());
+  }
+  return {{"forest", out_path},
+          {"states", classifier.states()},
+          {"training_contours", contours},
+          {"poses_per_state", hands.train.poses_per_state},
+          {"seed", hands.train.seed},
+          {"trees", classifier.forest().trees().size()},
+          {"nodes", nodes},
+          {"generate_s", generate_s},
+          {"train_s", train_s}};
+}
 
 void DepthEvalOptions::Check() const {
   FF_CHECK(trials >= 1 && trials <= 10000, "DepthEvalOptions: trials must be in 1..10000");
@@ -335,6 +375,7 @@ namespace ff::retrodepth {
 
 nlohmann::json RunRetroDepthEval(const std::string& out_dir, const DepthEvalOptions& options) {
   options.Check();
+  if (options.hand_states) CheckHandEvalInputs(HandsOf(options));  // bad files fail first
   EnsureDirectory(out_dir);
   const DepthEvalResult r = EvaluateContourDepth(options);
   nlohmann::json summary = ToJson(r);
@@ -346,9 +387,14 @@ nlohmann::json RunRetroDepthEval(const std::string& out_dir, const DepthEvalOpti
       "machine; pairs_per_s covers both contour passes (stereo + post-processing), "
       "without classification";
   nlohmann::json missing = nlohmann::json::array();
-  if (!options.hand_states) missing = {"hand_state_accuracy", "handedness_accuracy"};
-  for (const char* m : {"fingertip_accuracy", "touch_bounds_95_cm", "target_size_95_cm"}) {
-    missing.push_back(m);
+  if (!options.hand_states) {
+    missing = {"hand_state_accuracy", "handedness_accuracy", "fingertip_accuracy"};
+  }
+  if (options.user_tasks) {
+    AddUserTaskSummary(out_dir, r.calibration, options, summary);  // Fig. 3.12 / 3.13, user_tasks.h
+  } else {
+    missing.push_back("touch_bounds_95_cm");
+    missing.push_back("target_size_95_cm");
   }
   if (options.hand_states) {
     const HandEvalResult h =
@@ -356,6 +402,8 @@ nlohmann::json RunRetroDepthEval(const std::string& out_dir, const DepthEvalOpti
     summary["hand_state_accuracy"] = h.hand_state_accuracy;
     summary["handedness_accuracy"] = h.handedness_accuracy;
     summary["hand_states"] = ToJson(h);
+    summary["fingertip_accuracy"] = summary["hand_states"]["fingertip_accuracy"];
+    summary["fingertip_error_mm"] = {{"mean", h.tip_error_mm_mean}, {"p95", h.tip_error_mm_p95}};
   }
   summary["not_implemented"] = missing;
   WriteJsonFile(out_dir + "/calibration.json", CalibrationToJson(r.calibration));

@@ -40,6 +40,7 @@ struct DepthEvalOptions {
   // Hand state / handedness (hand_classifier.h), scored by RunRetroDepthEval; its placement's
   // rig_height_m and hand_distance_m are taken from the fields above.
   bool hand_states = true;
+  bool user_tasks = true;  // the Fig. 3.12 / 3.13 tasks for RetroDepth and KinectLight
   HandEvalOptions hands;
   void Check() const;
 };
@@ -71,9 +72,17 @@ DepthEvalResult EvaluateContourDepth(const DepthEvalOptions& options);
 /// `freeform retrodepth eval`: runs EvaluateContourDepth and writes OUT/summary.json,
 /// OUT/calibration.json and OUT/overlay.png (each atomically; OUT is created). Returns the
 /// summary. With `hand_states` it also trains the hand classifier and scores it
-/// (EvaluateHandStates; `hand_state_accuracy`, `handedness_accuracy`, `hand_states`). The summary
+/// (EvaluateHandStates; `hand_state_accuracy`, `handedness_accuracy`, `fingertip_accuracy`,
+/// `fingertip_error_mm`, `hand_states`); `hands.forest_path` / `hands.poses_path` are read before
+/// anything is rendered. The summary
 /// lists under `not_implemented` the metrics this build lacks.
 nlohmann::json RunRetroDepthEval(const std::string& out_dir, const DepthEvalOptions& options);
+
+/// `freeform retrodepth train`: calibrates the simulated rig as the evaluation does, trains the
+/// hand classifier (hand states + fingertips) on `options.hands.train` and writes it to
+/// `out_path` atomically (HandClassifier::Save; `retrodepth eval --forest` reads it). Returns a
+/// short summary (states, contours, nodes, timings).
+nlohmann::json RunRetroDepthTrain(const std::string& out_path, const DepthEvalOptions& options);
 
 /// Builds trial `index` of `options`: the hand pose (palm down over the large sheet).
 sim::HandPose DepthEvalHandPose(const DepthEvalOptions& options, int index);

@@ -186,6 +186,7 @@ std::vector<HandContourExample> GenerateHandContours(const HandDataOptions& opti
   table.keyboard = table.disc = table.strip = table.pad = false;
   const sim::Scene scene = sim::RetroDepthTableScene(table);
   sim::SceneTracer tracer(scene);
+  const Rigid3d camera_from_world = world_from_camera.inverse();
   std::vector<HandContourExample> out;
   const int P = static_cast<int>(options.postures.size());
   for (int side = 0; side < 2; ++side) {
@@ -203,6 +204,10 @@ std::vector<HandContourExample> GenerateHandContours(const HandDataOptions& opti
         ex.points = ProjectHandContour(tracer, surface, K, world_from_camera);
         ex.posture = p;
         ex.side = shape.side;
+        const auto tips = joints.fingertips();
+        for (int f = 0; f < sim::kNumFingers; ++f) {
+          ex.fingertips[f] = (camera_from_world * tips[f]).cast<float>();
+        }
         if (ex.points.size() >= 24) out.push_back(std::move(ex));
       }
     }
@@ -216,9 +221,144 @@ void HandClassifierOptions::Check() const {
            "HandClassifierOptions: step_m must be in (0.0005, 0.05) m");
   FF_CHECK(sample_stride >= 1 && sample_stride <= 100,
            "HandClassifierOptions: sample_stride must be in 1..100");
+  FF_CHECK(tip_stride >= 1 && tip_stride <= 100,
+           "HandClassifierOptions: tip_stride must be in 1..100");
+  labels.Check();
+  FF_CHECK(mode_window >= 1 && mode_window <= 31 && mode_window % 2 == 1,
+           "HandClassifierOptions: mode_window must be odd, 1..31");
+  FF_CHECK(min_run >= 1 && min_run <= 100, "HandClassifierOptions: min_run must be in 1..100");
+  FF_CHECK(curvature_offset >= 1 && curvature_offset <= 50,
+           "HandClassifierOptions: curvature_offset must be in 1..50");
   forest::ForestOptions f = forest;
   f.num_a = 2;  // set from the postures by Train
+  f.num_b = kNumFingertipLabels;
   f.Check();
+}
+
+const char* FingertipLabelName(int label) {
+  static const char* const kNames[kNumFingertipLabels] = {"thumb", "index", "middle",
+                                                          "ring",  "pinky", "reject"};
+  FF_CHECK(label >= 0 && label < kNumFingertipLabels, "FingertipLabelName: label ", label,
+           " outside [0, ", static_cast<int>(kNumFingertipLabels), ")");
+  return kNames[label];
+}
+
+void FingertipLabelOptions::Check() const {
+  FF_CHECK(tip_max_distance_m > 0 && tip_max_distance_m < 0.05f,
+           "FingertipLabelOptions: tip_max_distance_m must be in (0, 0.05) m");
+  FF_CHECK(tip_radius_m > 0 && tip_radius_m < 0.05f,
+           "FingertipLabelOptions: tip_radius_m must be in (0, 0.05) m");
+}
+
+std::vector<int> LabelFingertips(const forest::Signal& signal, float step_m,
+                                 const std::array<Eigen::Vector3f, sim::kNumFingers>& fingertips,
+                                 const FingertipLabelOptions& options) {
+  options.Check();
+  FF_CHECK(step_m > 0 && std::isfinite(step_m), "LabelFingertips: step_m must be > 0");
+  const int n = static_cast<int>(signal.size());
+  std::vector<int> labels(n, kTipReject);
+  std::vector<float> best(n, std::numeric_limits<float>::infinity());
+  // Half-width of the window along the contour, points (the arc length bounds the 3D distance).
+  const int half = static_cast<int>(std::ceil(options.tip_radius_m / step_m));
+  for (int f = 0; f < sim::kNumFingers; ++f) {
+    const Eigen::Vector3f& tip = fingertips[f];
+    if (!tip.allFinite()) continue;
+    int nearest = -1;
+    float d_nearest = std::numeric_limits<float>::infinity();
+    for (int i = 0; i < n; ++i) {
+      const float d = (signal[i] - tip).norm();
+      if (d < d_nearest) d_nearest = d, nearest = i;
+    }
+    if (nearest < 0 || d_nearest > options.tip_max_distance_m) continue;  // hidden fingertip
+    const Eigen::Vector3f& silhouette_tip = signal[nearest];
+    for (int k = -std::min(half, n / 2); k <= std::min(half, (n - 1) / 2); ++k) {
+      const int i = ((nearest + k) % n + n) % n;
+      if ((signal[i] - silhouette_tip).norm() > options.tip_radius_m) continue;
+      const float d = (signal[i] - tip).norm();
+      if (d < best[i]) best[i] = d, labels[i] = f;
+    }
+  }
+  return labels;
+}
+
+std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
+                                        const std::vector<int>& labels,
+                                        const std::vector<float>& probability, int mode_window,
+                                        int min_run, int curvature_offset) {
+  const int n = static_cast<int>(signal.size());
+  FF_CHECK(static_cast<int>(labels.size()) == n && static_cast<int>(probability.size()) == n,
+           "LocateFingertips: ", labels.size(), " labels and ", probability.size(),
+           " probabilities for ", n, " points");
+  FF_CHECK(mode_window >= 1 && mode_window % 2 == 1, "LocateFingertips: mode_window must be odd");
+  FF_CHECK(min_run >= 1 && curvature_offset >= 1,
+           "LocateFingertips: min_run and curvature_offset must be >= 1");
+  for (int l : labels) {
+    FF_CHECK(l >= 0 && l < kNumFingertipLabels, "LocateFingertips: label ", l, " outside [0, ",
+             static_cast<int>(kNumFingertipLabels), ")");
+  }
+  std::vector<Fingertip> out;
+  if (n < 3) return out;
+  // 1. Running mode along the closed contour (ties keep the point's own label, else the
+  //    smaller label).
+  const int h = std::min(mode_window / 2, (n - 1) / 2);
+  std::vector<int> filtered(n);
+  for (int i = 0; i < n; ++i) {
+    std::array<int, kNumFingertipLabels> count{};
+    for (int k = -h; k <= h; ++k) ++count[labels[((i + k) % n + n) % n]];
+    int mode = labels[i];
+    for (int l = 0; l < kNumFingertipLabels; ++l) {
+      if (count[l] > count[mode]) mode = l;
+    }
+    filtered[i] = mode;
+  }
+  // 2. Runs of one label (connected components on the closed contour); the longest run of each
+  //    finger (ties: the larger mean probability).
+  int start = 0;
+  while (start < n && filtered[start] == filtered[(start + n - 1) % n]) ++start;
+  if (start == n) start = 0;  // one label all round: one run
+  struct Run {
+    int first = 0, length = 0;
+    double probability = 0;
+  };
+  std::array<Run, sim::kNumFingers> best{};
+  for (int k = 0; k < n;) {
+    const int first = (start + k) % n, label = filtered[first];
+    int length = 0;
+    double p = 0;
+    while (k < n && filtered[(start + k) % n] == label) {
+      p += probability[(start + k) % n];
+      ++length, ++k;
+    }
+    if (label == kTipReject || length < min_run) continue;
+    p /= length;
+    Run& b = best[label];
+    if (length > b.length || (length == b.length && p > b.probability)) b = Run{first, length, p};
+  }
+  // 3. The point of largest curvature of each run: the turning angle between the chords to
+  //    +- curvature_offset points, in the image plane (x, y), where the silhouette is sharpest.
+  const int c = std::min(curvature_offset, (n - 1) / 2);
+  for (int f = 0; f < sim::kNumFingers; ++f) {
+    const Run& r = best[f];
+    if (r.length == 0) continue;
+    int tip = r.first;
+    double best_angle = -1;
+    for (int k = 0; k < r.length; ++k) {
+      const int i = (r.first + k) % n;
+      const Eigen::Vector2f a = signal[i].head<2>() - signal[((i - c) % n + n) % n].head<2>();
+      const Eigen::Vector2f b = signal[(i + c) % n].head<2>() - signal[i].head<2>();
+      const float na = a.norm(), nb = b.norm();
+      if (!(na > 0 && nb > 0)) continue;
+      const double angle = std::acos(std::clamp(a.dot(b) / (na * nb), -1.f, 1.f));
+      if (angle > best_angle) best_angle = angle, tip = i;
+    }
+    Fingertip t;
+    t.finger = f;
+    t.position_m = signal[tip];
+    t.signal_index = tip;
+    t.probability = r.probability;
+    out.push_back(t);
+  }
+  return out;
 }
 
 forest::Signal HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m) {
@@ -250,19 +390,28 @@ void HandClassifier::Train(const std::vector<HandContourExample>& examples,
              " points after resampling)");
     const int sig = static_cast<int>(signals.size());
     const int label = StateIndex(ex.posture, ex.side);
-    for (int i = 0; i < static_cast<int>(s.size()); i += options.sample_stride) {
-      samples.push_back(forest::Sample{sig, i, label, 0});
+    const std::vector<int> tips = LabelFingertips(s, options.step_m, ex.fingertips, options.labels);
+    // Every sample_stride-th point, plus every tip_stride-th fingertip point (counted per run).
+    int tip_count = 0;
+    for (int i = 0; i < static_cast<int>(s.size()); ++i) {
+      const bool take = tips[i] == kTipReject ? i % options.sample_stride == 0
+                                              : tip_count++ % options.tip_stride == 0;
+      if (take) samples.push_back(forest::Sample{sig, i, label, tips[i]});
     }
     signals.push_back(std::move(s));
   }
   forest::ForestOptions fo = options.forest;
   fo.num_a = 2 * P;
-  fo.num_b = 1;
+  fo.num_b = kNumFingertipLabels;
   forest::Forest f;
   f.Train(signals, samples, fo);
   forest_ = std::move(f);
   postures_ = postures;
   step_m_ = options.step_m;
+  labels_ = options.labels;
+  mode_window_ = options.mode_window;
+  min_run_ = options.min_run;
+  curvature_offset_ = options.curvature_offset;
 }
 
 HandClassification HandClassifier::Classify(const std::vector<Eigen::Vector3f>& contour) const {
@@ -271,14 +420,33 @@ HandClassification HandClassifier::Classify(const std::vector<Eigen::Vector3f>& 
   const forest::Signal s = HandSignal(contour, step_m_);
   if (s.size() < 8) return out;
   const int S = forest_.num_a();
+  const int n = static_cast<int>(s.size());
   std::vector<float> dist(S, 0.f);
-  for (int i = 0; i < static_cast<int>(s.size()); ++i) forest_.Predict(s, i, dist.data(), nullptr);
+  out.point_labels.resize(n);
+  out.point_label_probability.resize(n);
+  for (int i = 0; i < n; ++i) {
+    std::array<float, kNumFingertipLabels> tip{};
+    forest_.Predict(s, i, dist.data(), tip.data());
+    const int l = static_cast<int>(std::max_element(tip.begin(), tip.end()) - tip.begin());
+    out.point_labels[i] = l;
+    out.point_label_probability[i] = tip[l];
+  }
+  out.fingertips = LocateFingertips(s, out.point_labels, out.point_label_probability, mode_window_,
+                                    min_run_, curvature_offset_);
+  for (Fingertip& t : out.fingertips) {  // the caller's point nearest the resampled tip
+    float d_best = std::numeric_limits<float>::infinity();
+    for (int i = 0; i < static_cast<int>(contour.size()); ++i) {
+      if (!contour[i].allFinite()) continue;
+      const float d = (contour[i] - t.position_m).squaredNorm();
+      if (d < d_best) d_best = d, t.index = i;
+    }
+  }
   double sum = 0, right = 0;
   for (int k = 0; k < S; ++k) {
     sum += dist[k];
     if (k % 2 == 1) right += dist[k];
   }
-  if (!(sum > 0)) return out;
+  if (!(sum > 0)) return HandClassification{};
   for (float& v : dist) v = static_cast<float>(v / sum);
   out.state = static_cast<int>(std::max_element(dist.begin(), dist.end()) - dist.begin());
   out.posture = postures_[out.state / 2];
@@ -286,7 +454,7 @@ HandClassification HandClassifier::Classify(const std::vector<Eigen::Vector3f>& 
   out.state_probability = dist[out.state];
   out.right_probability = right / sum;
   out.state_distribution = std::move(dist);
-  out.points = static_cast<int>(s.size());
+  out.points = n;
   return out;
 }
 
@@ -300,28 +468,56 @@ std::vector<std::string> HandClassifier::states() const {
 }
 
 nlohmann::json HandClassifier::ToJson() const {
-  return {{"format", "ff_hand_classifier_v1"},
+  return {{"format", "ff_hand_classifier_v2"},
           {"postures", postures_},
           {"step_m", step_m_},
+          {"fingertips",
+           {{"tip_max_distance_m", labels_.tip_max_distance_m},
+            {"tip_radius_m", labels_.tip_radius_m},
+            {"mode_window", mode_window_},
+            {"min_run", min_run_},
+            {"curvature_offset", curvature_offset_}}},
           {"forest", forest_.ToJson()}};
 }
 
 HandClassifier HandClassifier::FromJson(const nlohmann::json& j, const std::string& context) {
   HandClassifier c;
   try {
-    FF_CHECK(j.is_object() && j.value("format", "") == "ff_hand_classifier_v1", context,
-             ": not a hand classifier file (format ff_hand_classifier_v1)");
+    FF_CHECK(j.is_object() && j.value("format", "") == "ff_hand_classifier_v2", context,
+             ": not a hand classifier file (format ff_hand_classifier_v2)");
     c.postures_ = j.at("postures").get<std::vector<std::string>>();
     c.step_m_ = j.at("step_m").get<float>();
+    const nlohmann::json& t = j.at("fingertips");
+    c.labels_.tip_max_distance_m = t.at("tip_max_distance_m").get<float>();
+    c.labels_.tip_radius_m = t.at("tip_radius_m").get<float>();
+    c.mode_window_ = t.at("mode_window").get<int>();
+    c.min_run_ = t.at("min_run").get<int>();
+    c.curvature_offset_ = t.at("curvature_offset").get<int>();
     c.forest_ = forest::Forest::FromJson(j.at("forest"), context);
   } catch (const nlohmann::json::exception& e) {
     Fail(context, ": bad hand classifier: ", e.what());
   }
   FF_CHECK(!c.postures_.empty(), context, ": no postures");
+  for (const std::string& p : c.postures_) {
+    FF_CHECK(std::count(c.postures_.begin(), c.postures_.end(), p) == 1, context, ": posture '", p,
+             "' listed twice");
+  }
   FF_CHECK(c.step_m_ > 0.0005f && c.step_m_ < 0.05f, context, ": step_m outside (0.0005, 0.05)");
+  try {
+    c.labels_.Check();
+  } catch (const Error& e) {
+    Fail(context, ": ", e.what());
+  }
+  FF_CHECK(c.mode_window_ >= 1 && c.mode_window_ <= 31 && c.mode_window_ % 2 == 1 &&
+               c.min_run_ >= 1 && c.min_run_ <= 100 && c.curvature_offset_ >= 1 &&
+               c.curvature_offset_ <= 50,
+           context, ": fingertip mode_window / min_run / curvature_offset out of range");
   FF_CHECK(c.forest_.num_a() == 2 * static_cast<int>(c.postures_.size()), context,
            ": the forest has ", c.forest_.num_a(), " states, expected 2 x ", c.postures_.size(),
            " postures");
+  FF_CHECK(c.forest_.num_b() == kNumFingertipLabels, context, ": the forest has ",
+           c.forest_.num_b(), " fingertip labels, expected ",
+           static_cast<int>(kNumFingertipLabels));
   return c;
 }
 
@@ -339,7 +535,47 @@ void HandEvalOptions::Check() const {
   FF_CHECK(test_seed != train.seed, "HandEvalOptions: test_seed must differ from train.seed");
 }
 
+std::vector<HandTestPose> ReadHandTestPoses(const std::string& path,
+                                            const std::vector<std::string>& postures,
+                                            const HandPlacementOptions& placement, uint64_t seed) {
+  const sim::HandSequence seq = sim::ReadHandSequenceJson(path);  // names the file on error
+  FF_CHECK(!seq.keyframes.empty(), path, ": the pose file has no frames");
+  std::string known;
+  for (const std::string& p : postures) known += (known.empty() ? "" : ", ") + p;
+  std::vector<HandTestPose> out;
+  for (size_t k = 0; k < seq.keyframes.size(); ++k) {
+    const sim::HandPose& given = seq.keyframes[k].pose;
+    FF_CHECK(!given.posture.empty(), path, ": frame ", k,
+             " has no \"posture\" label (the hand state to score)");
+    const auto it = std::find(postures.begin(), postures.end(), given.posture);
+    FF_CHECK(it != postures.end(), path, ": frame ", k, ": posture '", given.posture,
+             "' is not a state of the classifier (", known, ")");
+    HandTestPose t;
+    t.shape = seq.shape;
+    t.posture = static_cast<int>(it - postures.begin());
+    t.pose = PlaceHandOverSheet(given.posture, placement, seed, static_cast<int>(k));
+    t.pose.angles = given.angles;  // the file's fingers; the wrist placed over the sheet
+    t.pose.posture = given.posture;
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+namespace {
+double QuantileOf(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+}  // namespace
+
 nlohmann::json ToJson(const HandEvalResult& r) {
+  nlohmann::json acc = nlohmann::json::object(), points = nlohmann::json::object();
+  for (int l = 0; l < kNumFingertipLabels; ++l) {
+    acc[FingertipLabelName(l)] = r.tip_accuracy[l];
+    points[FingertipLabelName(l)] = r.tip_points[l];
+  }
   return {{"states", r.states},
           {"confusion", r.confusion},
           {"training_contours", r.training_contours},
@@ -349,7 +585,53 @@ nlohmann::json ToJson(const HandEvalResult& r) {
           {"handedness_accuracy", r.handedness_accuracy},
           {"generate_s", r.generate_s},
           {"train_s", r.train_s},
-          {"classify_ms", r.classify_ms}};
+          {"classify_ms", r.classify_ms},
+          {"fingertip_accuracy", acc},
+          {"fingertip_points", points},
+          {"fingertip_confusion", r.tip_confusion},
+          {"fingertips_visible", r.tips_visible},
+          {"fingertips_detected", r.tips_detected},
+          {"fingertips_false", r.tips_false},
+          {"fingertip_error_mm",
+           {{"mean", r.tip_error_mm_mean},
+            {"median", r.tip_error_mm_median},
+            {"p95", r.tip_error_mm_p95}}}};
+}
+
+void CheckHandEvalInputs(const HandEvalOptions& options) {
+  options.Check();
+  std::vector<std::string> postures = options.train.postures;
+  if (!options.forest_path.empty()) postures = HandClassifier::Load(options.forest_path).postures();
+  if (!options.poses_path.empty()) {
+    ReadHandTestPoses(options.poses_path, postures, options.train.placement, options.test_seed);
+  }
+}
+
+Rigid3d HandTrainingCamera(const StereoCalibration& calibration, double rig_height_m) {
+  const Rigid3d world_from_left = sim::RigAboveTable(sim::RetroDepthSceneOptions{}.table_height_m,
+                                                     rig_height_m, sim::LargeSheetCenter());
+  return world_from_left *
+         Rigid3d(Eigen::Matrix3d(calibration.rect_from_left.transpose()), Eigen::Vector3d::Zero());
+}
+
+HandClassifier TrainHandClassifier(const HandDataOptions& data,
+                                   const HandClassifierOptions& options,
+                                   const StereoCalibration& calibration, int* contours,
+                                   double* generate_s, double* train_s) {
+  using Clock = std::chrono::steady_clock;
+  data.Check();
+  options.Check();
+  calibration.Check();
+  auto t0 = Clock::now();
+  const std::vector<HandContourExample> train = GenerateHandContours(
+      data, calibration.rectified, HandTrainingCamera(calibration, data.placement.rig_height_m));
+  if (generate_s) *generate_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (contours) *contours = static_cast<int>(train.size());
+  t0 = Clock::now();
+  HandClassifier classifier;
+  classifier.Train(train, data.postures, options);
+  if (train_s) *train_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  return classifier;
 }
 
 HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
@@ -366,77 +648,126 @@ HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
   const sim::RetroDepthSceneOptions scene_options;
   const Rigid3d world_from_left = sim::RigAboveTable(
       scene_options.table_height_m, placement.rig_height_m, sim::LargeSheetCenter());
-  const Rigid3d world_from_rect =
-      world_from_left *
-      Rigid3d(Eigen::Matrix3d(calibration.rect_from_left.transpose()), Eigen::Vector3d::Zero());
+  const Rigid3d rect_from_world = HandTrainingCamera(calibration, placement.rig_height_m).inverse();
 
   HandEvalResult result;
-  auto t0 = Clock::now();
-  const std::vector<HandContourExample> train =
-      GenerateHandContours(options.train, calibration.rectified, world_from_rect);
-  result.generate_s = seconds(t0);
-  result.training_contours = static_cast<int>(train.size());
-  t0 = Clock::now();
   HandClassifier classifier;
-  classifier.Train(train, options.train.postures, options.classifier);
-  result.train_s = seconds(t0);
+  if (!options.forest_path.empty()) {
+    classifier = HandClassifier::Load(options.forest_path);
+  } else {
+    classifier =
+        TrainHandClassifier(options.train, options.classifier, calibration,
+                            &result.training_contours, &result.generate_s, &result.train_s);
+  }
   result.states = classifier.states();
   const int S = static_cast<int>(result.states.size());
   result.confusion.assign(S, std::vector<int>(S, 0));
+  result.tip_confusion.assign(kNumFingertipLabels, std::vector<int>(kNumFingertipLabels, 0));
 
-  // Test: unseen poses (another seed), rendered and processed by the whole pipeline.
+  // Test hands: unseen poses (another seed) or the pose file's.
+  HandPlacementOptions test_placement = placement;
+  test_placement.distance_jitter_m = 0;  // the evaluation's distance
+  std::vector<HandTestPose> tests;
+  if (!options.poses_path.empty()) {
+    tests = ReadHandTestPoses(options.poses_path, classifier.postures(), test_placement,
+                              options.test_seed);
+  } else {
+    const int P = static_cast<int>(classifier.postures().size());
+    for (int side = 0; side < 2; ++side) {
+      for (int p = 0; p < P; ++p) {
+        for (int k = 0; k < options.test_poses_per_state; ++k) {
+          const int index = (side * P + p) * options.test_poses_per_state + k;
+          HandTestPose t;
+          t.shape.side = side == 0 ? sim::Handedness::kLeft : sim::Handedness::kRight;
+          t.posture = p;
+          t.pose = PlaceHandOverSheet(classifier.postures()[p], test_placement, options.test_seed,
+                                      index);
+          tests.push_back(std::move(t));
+        }
+      }
+    }
+  }
+
+  // Rendered and processed by the whole pipeline.
   const sim::IrStereoRig rig(sensor);
   const StereoRectifier rectifier(calibration);
   RetroDepth retro(calibration.rectified, calibration.baseline_m, pipeline);
   const sim::Scene scene = sim::RetroDepthTableScene(scene_options);
   sim::SceneTracer tracer(scene);
-  HandPlacementOptions test_placement = placement;
-  test_placement.distance_jitter_m = 0;  // the evaluation's distance
   sim::IrStereoPair raw;
   Image<uint8_t> rl, rr;
   RetroDepthFrame frame;
   int state_ok = 0, side_ok = 0;
   double classify_s = 0;
-  const int P = static_cast<int>(options.train.postures.size());
-  for (int side = 0; side < 2; ++side) {
-    sim::HandShape shape;
-    shape.side = side == 0 ? sim::Handedness::kLeft : sim::Handedness::kRight;
-    for (int p = 0; p < P; ++p) {
-      for (int k = 0; k < options.test_poses_per_state; ++k) {
-        const int index = (side * P + p) * options.test_poses_per_state + k;
-        const sim::HandPose pose =
-            PlaceHandOverSheet(options.train.postures[p], test_placement, options.test_seed, index);
-        const sim::HandJoints joints = sim::ForwardKinematics(shape, pose);
-        const sim::HandSurface surface = sim::BuildHandSurface(shape, joints);
-        tracer.SetHand(&surface);
-        rig.Render(tracer, world_from_left, 100000 + index, raw);
-        rectifier.Rectify(0, raw.left, rl);
-        rectifier.Rectify(1, raw.right, rr);
-        retro.Process(rl, rr, frame);
-        ++result.trials;
-        const Contour3D* hand = nullptr;
-        for (const Contour3D& c : frame.foreground) {
-          if (c.valid() && (hand == nullptr || c.contour.size() > hand->contour.size())) {
-            hand = &c;
-          }
-        }
-        if (hand == nullptr) continue;
-        t0 = Clock::now();
-        const HandClassification h = classifier.Classify(hand->points);
-        classify_s += seconds(t0);
-        if (h.state < 0) continue;
-        ++result.classified;
-        const int truth = HandClassifier::StateIndex(p, shape.side);
-        ++result.confusion[truth][h.state];
-        state_ok += h.state == truth;
-        side_ok += h.side == shape.side;
+  std::array<int, kNumFingertipLabels> tip_ok{};
+  std::vector<double> tip_errors;
+  for (size_t index = 0; index < tests.size(); ++index) {
+    const HandTestPose& test = tests[index];
+    const sim::HandJoints joints = sim::ForwardKinematics(test.shape, test.pose);
+    const sim::HandSurface surface = sim::BuildHandSurface(test.shape, joints);
+    tracer.SetHand(&surface);
+    rig.Render(tracer, world_from_left, 100000 + static_cast<int64_t>(index), raw);
+    rectifier.Rectify(0, raw.left, rl);
+    rectifier.Rectify(1, raw.right, rr);
+    retro.Process(rl, rr, frame);
+    ++result.trials;
+    const Contour3D* hand = nullptr;
+    for (const Contour3D& c : frame.foreground) {
+      if (c.valid() && (hand == nullptr || c.contour.size() > hand->contour.size())) hand = &c;
+    }
+    if (hand == nullptr) continue;
+    auto t0 = Clock::now();
+    const HandClassification h = classifier.Classify(hand->points);
+    classify_s += seconds(t0);
+    if (h.state < 0) continue;
+    ++result.classified;
+    const int truth = HandClassifier::StateIndex(test.posture, test.shape.side);
+    ++result.confusion[truth][h.state];
+    state_ok += h.state == truth;
+    side_ok += h.side == test.shape.side;
+    // Fingertips: the same resampled contour as Classify's, labelled from the skeleton.
+    std::array<Eigen::Vector3f, sim::kNumFingers> tips;
+    const auto tips_world = joints.fingertips();
+    for (int f = 0; f < sim::kNumFingers; ++f) {
+      tips[f] = (rect_from_world * tips_world[f]).cast<float>();
+    }
+    const forest::Signal signal = HandSignal(hand->points, classifier.step_m());
+    const std::vector<int> labels =
+        LabelFingertips(signal, classifier.step_m(), tips, classifier.labels());
+    FF_CHECK(labels.size() == h.point_labels.size(),
+             "EvaluateHandStates: resampled contours differ");
+    std::array<bool, sim::kNumFingers> visible{};
+    for (size_t i = 0; i < labels.size(); ++i) {
+      ++result.tip_points[labels[i]];
+      ++result.tip_confusion[labels[i]][h.point_labels[i]];
+      tip_ok[labels[i]] += labels[i] == h.point_labels[i];
+      if (labels[i] != kTipReject) visible[labels[i]] = true;
+    }
+    for (int f = 0; f < sim::kNumFingers; ++f) result.tips_visible += visible[f];
+    for (const Fingertip& t : h.fingertips) {
+      if (!visible[t.finger]) {
+        ++result.tips_false;
+        continue;
       }
+      ++result.tips_detected;
+      tip_errors.push_back(1000.0 * (t.position_m - tips[t.finger]).norm());
     }
   }
   tracer.SetHand(nullptr);
   result.hand_state_accuracy = static_cast<double>(state_ok) / result.trials;
   result.handedness_accuracy = static_cast<double>(side_ok) / result.trials;
   result.classify_ms = result.classified ? 1000.0 * classify_s / result.classified : 0;
+  for (int l = 0; l < kNumFingertipLabels; ++l) {
+    result.tip_accuracy[l] =
+        result.tip_points[l] ? static_cast<double>(tip_ok[l]) / result.tip_points[l] : 0;
+  }
+  if (!tip_errors.empty()) {
+    double sum = 0;
+    for (double e : tip_errors) sum += e;
+    result.tip_error_mm_mean = sum / tip_errors.size();
+    result.tip_error_mm_median = QuantileOf(tip_errors, 0.5);
+    result.tip_error_mm_p95 = QuantileOf(tip_errors, 0.95);
+  }
   return result;
 }
 

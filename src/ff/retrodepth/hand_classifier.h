@@ -1,9 +1,13 @@
-// Hand state and handedness from a 3D hand contour (thesis 3.4.1, 3.5.2): a random decision
-// forest (ff::forest) over the 1-D contour features of Eq. 3.4, split by the information gain of
-// Eq. 3.5, classifies every point of the contour; the leaf distributions are pooled over the
-// contour and the mode is the hand state. The states are the thesis's eight: left and right
-// versions of `postures` (default pointing, pinching, open hand looking down, open hand looking
-// up); handedness is the side whose states carry the larger pooled probability.
+// Hand state, handedness and fingertips from a 3D hand contour (thesis 3.4.1, 3.5.2): a random
+// decision forest (ff::forest) over the 1-D contour features of Eq. 3.4, split by the information
+// gain of Eq. 3.5, classifies every point of the contour with two labels, trained jointly: the
+// hand state down to depth m = switch_depth, the fingertip label (thumb .. pinky, reject) below.
+// Hand state: the leaf distributions are pooled over the contour and the mode is the state. The
+// states are the thesis's eight: left and right versions of `postures` (default pointing,
+// pinching, open hand looking down, open hand looking up); handedness is the side whose states
+// carry the larger pooled probability. Fingertips: the per-point fingertip labels are
+// mode-filtered along the contour, grouped into runs, and the point of largest curvature of a
+// finger's run is that finger's tip.
 //
 // Training data (trained at run time with a fixed seed): the simulated hand (ff::sim hand.h) in
 // the named postures with uniform joint-angle jitter, left and right, placed over the large
@@ -13,9 +17,15 @@
 // the foreground pass clips it to the widget's hull, traced with ff::contour::TraceContours (so
 // the point order is the pipeline's) and lifted to 3D with the hit depth of each boundary pixel.
 // Contours are resampled to a fixed arc-length step (ff::forest::ResampleClosed) so offsets are
-// scale invariant. Camera frame: x right, y down, z forward; metres.
+// scale invariant. Fingertip ground truth comes from the simulated skeleton: the resampled
+// contour point nearest a fingertip (if within `tip_max_distance_m`: the tip is on the
+// silhouette) is that finger's silhouette tip, and the points within `tip_radius_m` of it (along
+// the contour and in 3D) carry the finger's label; all others are `reject`.
+// Camera frame: x right, y down, z forward; metres.
 #pragma once
 
+#include <array>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -62,12 +72,69 @@ std::vector<Eigen::Vector3f> ProjectHandContour(const sim::SceneTracer& tracer,
                                                 const Rigid3d& world_from_camera,
                                                 double sheet_margin_m = 0.0025);
 
+/// Fingertip labels per contour point (Table 3.1's classes): the fingers (sim::Finger order)
+/// and reject (not a fingertip).
+enum FingertipLabel : int {
+  kTipThumb = 0,
+  kTipIndex = 1,
+  kTipMiddle = 2,
+  kTipRing = 3,
+  kTipPinky = 4,
+  kTipReject = 5,
+  kNumFingertipLabels = 6,
+};
+const char* FingertipLabelName(int label);  // "thumb" .. "pinky", "reject"
+
+/// Five fingertips all unknown (NaN): a contour without fingertip ground truth.
+inline std::array<Eigen::Vector3f, sim::kNumFingers> UnknownFingertips() {
+  std::array<Eigen::Vector3f, sim::kNumFingers> t;
+  for (Eigen::Vector3f& p : t) p.setConstant(std::numeric_limits<float>::quiet_NaN());
+  return t;
+}
+
 /// One labelled training / test contour.
 struct HandContourExample {
   std::vector<Eigen::Vector3f> points;  // closed 3D contour, camera frame, in tracing order
   int posture = 0;                      // index into the postures
   sim::Handedness side = sim::Handedness::kRight;
+  // The skeleton's fingertips (on the skin at each finger's end), camera frame, metres; NaN =
+  // unknown (no fingertip labels: all points are reject).
+  std::array<Eigen::Vector3f, sim::kNumFingers> fingertips = UnknownFingertips();
 };
+
+/// How the fingertip ground truth is drawn on a contour (see the top of this file).
+struct FingertipLabelOptions {
+  float tip_max_distance_m = 0.008f;  // a fingertip farther from the contour is hidden (curled)
+  float tip_radius_m = 0.012f;        // points this close to the silhouette tip carry its label
+  void Check() const;
+};
+
+/// Ground-truth fingertip label of every point of the resampled contour `signal` (step `step_m`)
+/// for the skeleton's `fingertips` (same frame). A point in two fingers' windows goes to the
+/// finger whose tip is nearer.
+std::vector<int> LabelFingertips(const forest::Signal& signal, float step_m,
+                                 const std::array<Eigen::Vector3f, sim::kNumFingers>& fingertips,
+                                 const FingertipLabelOptions& options);
+
+/// One detected fingertip.
+struct Fingertip {
+  int finger = 0;              // sim::Finger
+  Eigen::Vector3f position_m;  // on the contour, the contour's frame
+  int index = -1;              // index into the classified contour (the caller's points)
+  int signal_index = -1;       // index into the resampled contour
+  double probability = 0;      // mean fingertip probability of the finger over its run
+};
+
+/// Test-time fingertip localisation (3.4.1) on the resampled contour `signal`: the per-point
+/// labels (`labels`, FingertipLabel; `probability[i]` the winning label's probability) are
+/// filtered by a running mode over `mode_window` points (odd), consecutive points with the same
+/// finger label form runs (the contour is closed), the longest run of each finger (at least
+/// `min_run` points) is kept and its point of largest curvature (turning angle over
+/// +- `curvature_offset` points) is the tip. `index` is left at -1 (see HandClassifier::Classify).
+std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
+                                        const std::vector<int>& labels,
+                                        const std::vector<float>& probability, int mode_window,
+                                        int min_run, int curvature_offset);
 
 struct HandDataOptions {
   std::vector<std::string> postures = {"pointing", "pinching", "open_down", "open_up"};
@@ -84,13 +151,18 @@ std::vector<HandContourExample> GenerateHandContours(const HandDataOptions& opti
                                                      const Rigid3d& world_from_camera);
 
 struct HandClassifierOptions {
-  float step_m = 0.004f;  // arc-length step of the resampled contour, m (4 mm)
-  int sample_stride = 3;  // training uses every this many resampled points of a contour
-  // Only hand-state labels so far (no fingertip labels): switch_depth = max_depth.
+  float step_m = 0.004f;         // arc-length step of the resampled contour, m (4 mm)
+  int sample_stride = 8;         // training uses every this many resampled non-fingertip points
+  int tip_stride = 1;            // ... and every this many fingertip points (they are rare)
+  FingertipLabelOptions labels;  // fingertip ground truth of the training contours
+  int mode_window = 3;           // running mode filter along the contour, points (odd)
+  int min_run = 2;               // shortest run of a finger label that gives a tip, points
+  int curvature_offset = 3;      // +- points of the turning angle (12 mm at 4 mm steps)
+  // Hand-state labels down to depth m = switch_depth, fingertip labels below (3.4.1).
   forest::ForestOptions forest = [] {
     forest::ForestOptions f;
     f.trees = 5;                // trees
-    f.max_depth = 16;           // deepest split level
+    f.max_depth = 24;           // deepest split level (fingertip labels from depth m on)
     f.switch_depth = 16;        // m
     f.candidates = 120;         // (u1, u2, axis) per node
     f.thresholds = 6;           // thresholds per candidate
@@ -109,6 +181,10 @@ struct HandClassification {
   double right_probability = 0;           // pooled probability of the right-hand states
   std::vector<float> state_distribution;  // pooled over the contour, sums to 1
   int points = 0;                         // resampled contour points that were classified
+  // Per resampled point, before filtering: the most probable fingertip label and its probability.
+  std::vector<int> point_labels;
+  std::vector<float> point_label_probability;
+  std::vector<Fingertip> fingertips;  // at most one per finger, in finger order
 };
 
 class HandClassifier {
@@ -117,8 +193,9 @@ class HandClassifier {
   /// labels or contours too short to classify.
   void Train(const std::vector<HandContourExample>& examples,
              const std::vector<std::string>& postures, const HandClassifierOptions& options);
-  /// Classifies a closed 3D contour (points with NaN are skipped). A contour shorter than 8
-  /// resampled points gives state -1.
+  /// Classifies a closed 3D contour (points with NaN are skipped): hand state and fingertips
+  /// (their `index` refers to `contour`). A contour shorter than 8 resampled points gives
+  /// state -1 and no fingertips.
   HandClassification Classify(const std::vector<Eigen::Vector3f>& contour) const;
 
   static int StateIndex(int posture, sim::Handedness side) {
@@ -129,6 +206,8 @@ class HandClassifier {
   const std::vector<std::string>& postures() const { return postures_; }
   bool trained() const { return !forest_.empty(); }
   float step_m() const { return step_m_; }
+  const forest::Forest& forest() const { return forest_; }
+  const FingertipLabelOptions& labels() const { return labels_; }
 
   nlohmann::json ToJson() const;
   static HandClassifier FromJson(const nlohmann::json& j, const std::string& context);
@@ -139,39 +218,88 @@ class HandClassifier {
   forest::Forest forest_;
   std::vector<std::string> postures_;
   float step_m_ = 0.004f;
+  FingertipLabelOptions labels_;
+  int mode_window_ = 3, min_run_ = 2, curvature_offset_ = 3;
 };
 
 /// The 3D contour without NaN points, resampled every `step_m` along its arc length.
 forest::Signal HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m);
 
+/// A test hand: the pose (placed over the sheet), the user's hand and the true posture.
+struct HandTestPose {
+  sim::HandPose pose;
+  sim::HandShape shape;
+  int posture = 0;  // index into the classifier's postures
+};
+
+/// Test hands from a simulator pose file (sim/hand_sequence.h, `ReadHandSequenceJson`): every
+/// keyframe gives its finger angles and its `posture` label (required, one of `postures`), the
+/// file's `hand` the side and `scale` the size; the wrist is placed as PlaceHandOverSheet places
+/// hands of that posture (palm up for open_up, else palm down; keyframe k draws its offset and
+/// yaw as pose k of `seed`, no angle jitter). The file's own wrist pose is not used. Throws
+/// ff::Error naming the file for a missing / corrupt file, no frames, or a missing or unknown
+/// posture.
+std::vector<HandTestPose> ReadHandTestPoses(const std::string& path,
+                                            const std::vector<std::string>& postures,
+                                            const HandPlacementOptions& placement, uint64_t seed);
+
 /// Scoring of the hand classifier on unseen poses through the whole pipeline (3.5.2): the
-/// classifier is trained on projected contours (`train`, its own seed), then hands in every
-/// (posture, side) drawn with `test_seed` are rendered by the IR stereo rig over the RetroDepth
-/// table, rectified, processed by RetroDepth, and the largest foreground contour is classified.
+/// classifier is trained on projected contours (`train`, its own seed) or loaded from
+/// `forest_path`, then hands in every (posture, side) drawn with `test_seed` (or those of
+/// `poses_path`) are rendered by the IR stereo rig over the RetroDepth table, rectified,
+/// processed by RetroDepth, and the largest foreground contour is classified: hand state, and
+/// per resampled contour point the fingertip label before filtering (Table 3.1) and the located
+/// tips against the skeleton's.
 struct HandEvalOptions {
   HandDataOptions train;
   HandClassifierOptions classifier;
-  int test_poses_per_state = 4;  // rendered stereo pairs per (posture, side)
+  int test_poses_per_state = 8;  // rendered stereo pairs per (posture, side)
   uint64_t test_seed = 202;      // differs from train.seed: unseen poses
+  std::string forest_path;       // a saved HandClassifier (`retrodepth train`); "" = train here
+  std::string poses_path;        // a pose file (ReadHandTestPoses); "" = generated poses
   void Check() const;
 };
 
 struct HandEvalResult {
   std::vector<std::string> states;          // HandClassifier::states()
   std::vector<std::vector<int>> confusion;  // [true state][predicted state]
-  int training_contours = 0;
-  int trials = 0;                      // rendered test pairs
-  int classified = 0;                  // of them, those with a hand contour to classify
-  double hand_state_accuracy = 0;      // correct (posture, side) / trials
-  double handedness_accuracy = 0;      // correct side / trials
-  double generate_s = 0, train_s = 0;  // training data and forest, wall clock
-  double classify_ms = 0;              // per contour (resampling + forest + pooling)
+  int training_contours = 0;                // 0 when loaded from forest_path
+  int trials = 0;                           // rendered test pairs
+  int classified = 0;                       // of them, those with a hand contour to classify
+  double hand_state_accuracy = 0;           // correct (posture, side) / trials
+  double handedness_accuracy = 0;           // correct side / trials
+  double generate_s = 0, train_s = 0;       // training data and forest, wall clock
+  double classify_ms = 0;                   // per contour (resampling + forest + pooling + tips)
+  // Fingertips (Table 3.1): per class, contour points of that true label / of them classified
+  // as it (before filtering); the confusion [true][predicted] over the 6 labels.
+  std::array<int, kNumFingertipLabels> tip_points{};
+  std::array<double, kNumFingertipLabels> tip_accuracy{};
+  std::vector<std::vector<int>> tip_confusion;
+  // Localisation: per finger visible on the contour (true tip within tip_max_distance_m) and
+  // detected with its label, |detected - true fingertip|, mm.
+  int tips_visible = 0, tips_detected = 0, tips_false = 0;  // false: detected, not visible
+  double tip_error_mm_mean = 0, tip_error_mm_median = 0, tip_error_mm_p95 = 0;
 };
 
 nlohmann::json ToJson(const HandEvalResult& r);
 
-/// Trains and scores (see HandEvalOptions); `calibration` is the rig's (its rectified view is the
-/// training camera), `sensor` and `pipeline` as in the depth evaluation, the rig
+/// The camera the training contours are projected into: the rectified left view of
+/// `calibration` on the rig `rig_height_m` above the table, world frame.
+Rigid3d HandTrainingCamera(const StereoCalibration& calibration, double rig_height_m);
+
+/// Reads the files `options` names (forest_path, poses_path) and throws ff::Error naming the
+/// file when one is missing or bad: the evaluation calls it before rendering anything.
+void CheckHandEvalInputs(const HandEvalOptions& options);
+
+/// Generates the training contours of `data` for `calibration` and trains the classifier;
+/// `generate_s` / `train_s` get the wall-clock seconds when given.
+HandClassifier TrainHandClassifier(const HandDataOptions& data,
+                                   const HandClassifierOptions& options,
+                                   const StereoCalibration& calibration, int* contours = nullptr,
+                                   double* generate_s = nullptr, double* train_s = nullptr);
+
+/// Trains (or loads, see HandEvalOptions) and scores; `calibration` is the rig's (its rectified
+/// view is the training camera), `sensor` and `pipeline` as in the depth evaluation, the rig
 /// `train.placement.rig_height_m` above the table.
 HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
                                   const StereoCalibration& calibration,

@@ -1,9 +1,11 @@
-// Hand state / handedness classification on contours of the simulated hand: the projected
-// silhouette contour; a forest trained on one seed's poses classifies another seed's poses
-// (projected, and through the whole rendered stereo pipeline); file round trip; bad input.
+// Hand state / handedness / fingertip classification on contours of the simulated hand: the
+// projected silhouette contour; fingertip labelling and localisation on toy contours; a forest
+// trained on one seed's poses classifies another seed's poses (projected, and through the whole
+// rendered stereo pipeline); file round trip; the pose-file reader; bad input.
 #include "ff/retrodepth/hand_classifier.h"
 
 #include <cmath>
+#include <fstream>
 
 #include <gtest/gtest.h>
 
@@ -33,10 +35,136 @@ Camera TestCamera(const HandPlacementOptions& placement) {
 HandClassifierOptions QuickOptions() {
   HandClassifierOptions o;
   o.forest.trees = 2;
-  o.forest.max_depth = 14;
+  o.forest.max_depth = 20;
   o.forest.switch_depth = 14;
   o.forest.candidates = 80;
   return o;
+}
+
+// A toy "hand": a circle of radius 5 cm at z = 0.4 m with `spikes` evenly spaced fingers 3 cm
+// long (apex at angle 2 pi k / spikes), sampled every ~1 mm.
+std::vector<Eigen::Vector3f> StarContour(int spikes, std::vector<Eigen::Vector3f>* apices) {
+  std::vector<Eigen::Vector3f> pts;
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    const double a = 2 * M_PI * i / n;
+    double r = 0.05;
+    for (int k = 0; k < spikes; ++k) {
+      double d = std::remainder(a - 2 * M_PI * k / spikes, 2 * M_PI);
+      const double w = 0.2;  // half-width of a spike, rad
+      if (std::abs(d) < w) r += 0.03 * (1 - std::abs(d) / w);
+    }
+    pts.emplace_back(static_cast<float>(r * std::cos(a)), static_cast<float>(r * std::sin(a)),
+                     0.4f);
+  }
+  if (apices) {
+    apices->clear();
+    for (int k = 0; k < spikes; ++k) {
+      const double a = 2 * M_PI * k / spikes;
+      apices->emplace_back(static_cast<float>(0.08 * std::cos(a)),
+                           static_cast<float>(0.08 * std::sin(a)), 0.4f);
+    }
+  }
+  return pts;
+}
+
+TEST(Fingertips, LabelsPointsAroundTheSilhouetteTip) {
+  std::vector<Eigen::Vector3f> apices;
+  const float step = 0.004f;
+  const forest::Signal s = HandSignal(StarContour(5, &apices), step);
+  std::array<Eigen::Vector3f, sim::kNumFingers> tips;
+  for (int f = 0; f < 5; ++f) tips[f] = apices[f];
+  tips[kTipRing] += Eigen::Vector3f(0, 0, -0.02f);  // 2 cm above its apex: hidden (curled)
+  FingertipLabelOptions o;
+  const std::vector<int> labels = LabelFingertips(s, step, tips, o);
+  ASSERT_EQ(labels.size(), s.size());
+  std::array<int, kNumFingertipLabels> count{};
+  for (size_t i = 0; i < s.size(); ++i) {
+    ++count[labels[i]];
+    if (labels[i] == kTipReject) continue;
+    // Labelled points lie within the radius of their finger's apex, and only there.
+    EXPECT_LE((s[i] - tips[labels[i]]).norm(), o.tip_radius_m + 0.003f) << i;
+  }
+  for (int f : {kTipThumb, kTipIndex, kTipMiddle, kTipPinky}) {
+    // +- 12 mm of arc at 4 mm steps: 5..7 points per finger.
+    EXPECT_GE(count[f], 5) << f;
+    EXPECT_LE(count[f], 7) << f;
+  }
+  EXPECT_EQ(count[kTipRing], 0);
+  // Every point near a visible apex is labelled with that finger.
+  for (size_t i = 0; i < s.size(); ++i) {
+    for (int f : {kTipThumb, kTipIndex, kTipMiddle, kTipPinky}) {
+      if ((s[i] - tips[f]).norm() < 0.004f) {
+        EXPECT_EQ(labels[i], f) << i;
+      }
+    }
+  }
+  // Two tips on one apex: the nearer one takes the points.
+  std::array<Eigen::Vector3f, sim::kNumFingers> two;
+  for (auto& t : two) t.setConstant(NAN);
+  two[kTipThumb] = apices[0];
+  two[kTipIndex] = apices[0] + Eigen::Vector3f(0, 0.006f, 0);
+  const std::vector<int> l2 = LabelFingertips(s, step, two, o);
+  int thumb = 0, index = 0;
+  for (size_t i = 0; i < s.size(); ++i) {
+    thumb += l2[i] == kTipThumb, index += l2[i] == kTipIndex;
+    if (l2[i] == kTipThumb) {
+      EXPECT_LE(s[i].y(), 0.004f);  // thumb side of the apex
+    }
+    if (l2[i] == kTipIndex) {
+      EXPECT_GE(s[i].y(), -0.001f);  // index side
+    }
+  }
+  EXPECT_GT(thumb, 0);
+  EXPECT_GT(index, 0);
+  FingertipLabelOptions bad;
+  bad.tip_radius_m = 0;
+  EXPECT_THROW(LabelFingertips(s, step, tips, bad), Error);
+}
+
+TEST(Fingertips, LocatesTheSharpestPointOfEachFilteredRun) {
+  std::vector<Eigen::Vector3f> apices;
+  const forest::Signal s = HandSignal(StarContour(5, &apices), 0.004f);
+  const int n = static_cast<int>(s.size());
+  // Labels: +- 4 points around each apex carry that finger, shifted off-centre by 2 points so
+  // the run's middle is not the tip; single-point noise elsewhere.
+  std::vector<int> labels(n, kTipReject);
+  std::vector<int> apex(5);
+  for (int f = 0; f < 5; ++f) {
+    float best = 1e9f;
+    for (int i = 0; i < n; ++i) {
+      if ((s[i] - apices[f]).norm() < best) best = (s[i] - apices[f]).norm(), apex[f] = i;
+    }
+    for (int k = -2; k <= 6; ++k) labels[((apex[f] + k) % n + n) % n] = f;
+  }
+  const int noise = (apex[0] + apex[1]) / 2;  // a lone "ring" label between thumb and index
+  labels[noise] = kTipRing;
+  labels[(apex[2] + 1) % n] = kTipPinky;  // a flipped label inside the middle finger's run
+  const std::vector<float> prob(n, 0.9f);
+  const std::vector<Fingertip> tips = LocateFingertips(s, labels, prob, 3, 2, 3);
+  ASSERT_EQ(tips.size(), 5u);
+  for (int f = 0; f < 5; ++f) {
+    EXPECT_EQ(tips[f].finger, f);
+    // The apex (largest turning angle), not the run's centre (apex + 2).
+    const int d = std::abs(tips[f].signal_index - apex[f]);
+    EXPECT_LE(std::min(d, n - d), 1) << f;
+    EXPECT_LT((tips[f].position_m - apices[f]).norm(), 0.005f) << f;
+    EXPECT_NEAR(tips[f].probability, 0.9, 1e-6);
+  }
+  // Without the mode filter the lone label survives as a one-point run only with min_run 1.
+  EXPECT_EQ(LocateFingertips(s, labels, prob, 1, 2, 3).size(), 5u);
+  std::vector<int> only_noise(n, kTipReject);
+  only_noise[noise] = kTipRing;
+  EXPECT_EQ(LocateFingertips(s, only_noise, prob, 1, 1, 3).size(), 1u);
+  EXPECT_TRUE(LocateFingertips(s, only_noise, prob, 3, 1, 3).empty());
+  // A run across the contour's start / end is one run.
+  std::vector<int> wrap(n, kTipReject);
+  for (int k = -3; k <= 3; ++k) wrap[(k + n) % n] = kTipIndex;
+  const std::vector<Fingertip> w = LocateFingertips(s, wrap, prob, 3, 2, 3);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_EQ(w[0].finger, kTipIndex);
+  EXPECT_THROW(LocateFingertips(s, std::vector<int>(n - 1, kTipReject), prob, 3, 2, 3), Error);
+  EXPECT_THROW(LocateFingertips(s, std::vector<int>(n, 7), prob, 3, 2, 3), Error);
 }
 
 TEST(HandClassifier, ProjectedContourIsTheHandSilhouette) {
@@ -100,6 +228,53 @@ TEST(HandClassifier, ClassifiesUnseenProjectedPoses) {
   EXPECT_GE(state_ok, static_cast<int>(0.9 * test_ex.size())) << state_ok << "/" << test_ex.size();
   EXPECT_GE(side_ok, static_cast<int>(0.95 * test_ex.size())) << side_ok << "/" << test_ex.size();
 
+  // Fingertips of the unseen open hands (all five tips on the silhouette): per point labels
+  // mostly right, and located tips near the skeleton's.
+  std::array<int, kNumFingertipLabels> n_true{}, n_ok{};
+  int located = 0, near = 0;
+  for (const HandContourExample& e : test_ex) {
+    const HandClassification h = c.Classify(e.points);
+    const forest::Signal sig = HandSignal(e.points, c.step_m());
+    const std::vector<int> truth = LabelFingertips(sig, c.step_m(), e.fingertips, c.labels());
+    ASSERT_EQ(truth.size(), h.point_labels.size());
+    for (size_t i = 0; i < truth.size(); ++i) {
+      ++n_true[truth[i]];
+      n_ok[truth[i]] += truth[i] == h.point_labels[i];
+    }
+    if (train.postures[e.posture] != "open_down" && train.postures[e.posture] != "open_up") {
+      continue;
+    }
+    for (const Fingertip& t : h.fingertips) {
+      ++located;
+      near += (t.position_m - e.fingertips[t.finger]).norm() < 0.015f;
+      ASSERT_GE(t.index, 0);
+      EXPECT_LT((e.points[t.index] - t.position_m).norm(), 0.004f);
+    }
+  }
+  for (int l = 0; l < kNumFingertipLabels; ++l) {
+    ASSERT_GT(n_true[l], 0) << FingertipLabelName(l);
+    EXPECT_GE(static_cast<double>(n_ok[l]) / n_true[l], 0.4) << FingertipLabelName(l);
+  }
+  EXPECT_GE(static_cast<double>(n_ok[kTipReject]) / n_true[kTipReject], 0.85);
+  EXPECT_GE(located, 16 * 4);  // 16 open hands, most of the 5 tips found
+  EXPECT_GE(near, static_cast<int>(0.9 * located)) << near << "/" << located;
+
+  // JSON round trip (text): identical predictions, labels and tips.
+  const HandClassifier e =
+      HandClassifier::FromJson(nlohmann::json::parse(c.ToJson().dump()), "round trip");
+  for (const HandContourExample& ex : test_ex) {
+    const HandClassification a = c.Classify(ex.points), b = e.Classify(ex.points);
+    ASSERT_EQ(a.state, b.state);
+    ASSERT_EQ(a.state_distribution, b.state_distribution);
+    ASSERT_EQ(a.point_labels, b.point_labels);
+    ASSERT_EQ(a.point_label_probability, b.point_label_probability);
+    ASSERT_EQ(a.fingertips.size(), b.fingertips.size());
+    for (size_t k = 0; k < a.fingertips.size(); ++k) {
+      EXPECT_EQ(a.fingertips[k].finger, b.fingertips[k].finger);
+      EXPECT_EQ(a.fingertips[k].index, b.fingertips[k].index);
+    }
+  }
+
   // File round trip: the same pooled distributions.
   const std::string path = ff::testing::ScratchDir("hand_classifier") + "/hands.json";
   c.Save(path);
@@ -153,6 +328,69 @@ TEST(HandClassifier, ScoresRenderedPairsThroughThePipeline) {
   EXPECT_EQ(j.at("states").size(), 8u);
 }
 
+TEST(HandClassifier, ReadsTestPosesFromAPoseFile) {
+  const std::string dir = ff::testing::ScratchDir("hand_poses");
+  sim::HandSequence seq;
+  seq.shape.side = sim::Handedness::kLeft;
+  for (const char* name : {"pointing", "open_up"}) {
+    sim::HandKeyframe kf;
+    kf.t = static_cast<double>(seq.keyframes.size());
+    kf.pose = sim::NamedPosture(name);
+    kf.pose.angles[sim::kIndex][0] = 0.2;  // distinguishable from the named posture
+    kf.pose.posture = name;
+    seq.keyframes.push_back(kf);
+  }
+  sim::WriteHandSequenceJson(dir + "/ok.json", seq);
+  const std::vector<std::string> postures = {"pointing", "pinching", "open_down", "open_up"};
+  const HandPlacementOptions placement;
+  const std::vector<HandTestPose> t = ReadHandTestPoses(dir + "/ok.json", postures, placement, 5);
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_EQ(t[0].posture, 0);
+  EXPECT_EQ(t[1].posture, 3);
+  EXPECT_EQ(t[1].shape.side, sim::Handedness::kLeft);
+  EXPECT_NEAR(t[1].pose.angles[sim::kIndex][0], 0.2, 1e-9);
+  // Placed as the generated open_up hands: palm up (hand +z = palmar points to world +z).
+  const Eigen::Vector3d palmar = t[1].pose.world_from_hand.rotation() * Eigen::Vector3d::UnitZ();
+  EXPECT_GT(palmar.z(), 0.9);
+  const Eigen::Vector3d palmar0 = t[0].pose.world_from_hand.rotation() * Eigen::Vector3d::UnitZ();
+  EXPECT_LT(palmar0.z(), -0.9);
+
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir + "/" + name) << text;
+    return dir + "/" + name;
+  };
+  auto message = [&](const std::string& path) -> std::string {
+    try {
+      ReadHandTestPoses(path, postures, placement, 5);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_NE(message(dir + "/missing.json").find("missing.json"), std::string::npos);
+  EXPECT_NE(message(write("corrupt.json", "{\"hand\": ")).find("corrupt.json"), std::string::npos);
+  // A frame without a posture label, and one the classifier does not know.
+  nlohmann::json j = sim::HandSequenceToJson(seq);
+  j["frames"][1].erase("posture");
+  EXPECT_NE(message(write("nolabel.json", j.dump())).find("frame 1 has no \"posture\""),
+            std::string::npos);
+  j = sim::HandSequenceToJson(seq);
+  j["frames"][0]["posture"] = "fist";
+  EXPECT_NE(message(write("fist.json", j.dump())).find("posture 'fist' is not a state"),
+            std::string::npos);
+  j = sim::HandSequenceToJson(seq);
+  j["frames"] = nlohmann::json::array();
+  EXPECT_NE(message(write("empty.json", j.dump())).find("empty.json"), std::string::npos);
+  // The evaluation checks its files up front.
+  HandEvalOptions e;
+  e.poses_path = dir + "/fist.json";
+  EXPECT_THROW(CheckHandEvalInputs(e), Error);
+  e.poses_path = dir + "/ok.json";
+  EXPECT_NO_THROW(CheckHandEvalInputs(e));
+  e.forest_path = write("not_a_forest.json", "{\"format\": \"ff_forest_v1\"}");
+  EXPECT_THROW(CheckHandEvalInputs(e), Error);
+}
+
 TEST(HandClassifier, RejectsBadInput) {
   HandClassifier c;
   EXPECT_THROW(c.Classify({}), Error);  // not trained
@@ -175,13 +413,16 @@ TEST(HandClassifier, RejectsBadInput) {
   EXPECT_THROW(HandClassifier::FromJson(nlohmann::json::object(), "h.json"), Error);
   EXPECT_THROW(
       HandClassifier::FromJson(
-          {{"format", "ff_hand_classifier_v1"}, {"postures", {"pointing"}}, {"step_m", 0.004}},
+          {{"format", "ff_hand_classifier_v2"}, {"postures", {"pointing"}}, {"step_m", 0.004}},
           "h.json"),
       Error);  // no forest
   EXPECT_THROW(HandClassifier::Load("/nonexistent/hands.json"), Error);
   HandEvalOptions e;
   e.test_seed = e.train.seed;
   EXPECT_THROW(e.Check(), Error);
+  o = HandClassifierOptions{};
+  o.mode_window = 4;
+  EXPECT_THROW(o.Check(), Error);
 }
 
 }  // namespace
