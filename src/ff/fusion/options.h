@@ -66,6 +66,11 @@ struct RaycastOptions {
   // the previous raycast); covers a frame's motion plus sensor noise.
   float hint_margin_m = 0.08f;
   bool use_start_hint = true;      // false: every ray marches from the volume's entry
+  // Where the trilinear sample is undefined next to unobserved voxels (just behind a steep or
+  // curved surface), march on the nearest voxel's value instead of stepping over: such surfaces
+  // stop showing as holes, at some cost in the crossing's precision there (off for tracking;
+  // the interaction layer turns it on, as touch needs the surface under a fingertip).
+  bool nearest_fallback = false;
   void Check() const;
 };
 

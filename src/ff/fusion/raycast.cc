@@ -39,7 +39,8 @@ struct RayHit {
 // (s = distance / voxel size, g = grid position with voxel (i, j, k) spanning [i, i + 1)) so a
 // step costs a few multiplies and one or eight loads.
 bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vector3f& d,
-              float t_start, float t_end, float mu, float step_fraction, RayHit& hit) {
+              float t_start, float t_end, float mu, float step_fraction, bool nearest_fallback,
+              RayHit& hit) {
   const float vs = vol.voxel_size();
   const float inv_vs = 1.0f / vs;
   const Eigen::Vector3f og = (o - vol.origin()) * inv_vs;
@@ -89,10 +90,15 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       continue;
     }
     float f;
+    // Next to unobserved voxels (behind a steep surface) the trilinear sample is undefined;
+    // the nearest voxel's value keeps the march from losing the crossing there.
     if (!vol.SampleTrilinearGrid(g - half, f)) {
-      prev_valid = false;
-      s += 1.0f;
-      continue;
+      if (!nearest_fallback) {
+        prev_valid = false;
+        s += 1.0f;
+        continue;
+      }
+      f = VoxelTsdf(nearest);
     }
     if (f < 0) {
       if (!prev_valid || prev_f <= 0) return false;  // entered from behind a surface
@@ -115,18 +121,58 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       const float tc = sc * vs;
       const Eigen::Vector3f pc = o + tc * d;
       // Normal from the TSDF gradient: central differences of trilinear samples one voxel
-      // apart, written out here so the grid position is computed once.
+      // apart, written out here so the grid position is computed once. Where one side is
+      // unobserved (a steep or curved surface: the voxels a voxel or two behind it lie beyond
+      // the truncation band and were never integrated), a one-sided difference from the
+      // crossing itself stands in, so such surfaces do not come out as holes.
       const Eigen::Vector3f gc = og + sc * d - half;
       Eigen::Vector3f grad;
       bool ok = true;
+      float f_centre = 0;
+      const bool have_centre = vol.SampleTrilinearGrid(gc, f_centre);
       for (int a = 0; a < 3 && ok; ++a) {
         Eigen::Vector3f e = Eigen::Vector3f::Zero();
         e[a] = 1.0f;
         float f1 = 0, f0 = 0;
-        ok = vol.SampleTrilinearGrid(gc + e, f1) && vol.SampleTrilinearGrid(gc - e, f0);
-        grad[a] = f1 - f0;
+        const bool ok1 = vol.SampleTrilinearGrid(gc + e, f1);
+        const bool ok0 = vol.SampleTrilinearGrid(gc - e, f0);
+        if (ok1 && ok0) {
+          grad[a] = f1 - f0;
+        } else if (have_centre && (ok1 || ok0)) {
+          grad[a] = 2.0f * (ok1 ? f1 - f_centre : f_centre - f0);
+        } else {
+          ok = false;
+        }
       }
-      if (!ok) return false;
+      if (!ok) {
+        // Last resort: differences of the voxels around the crossing's nearest voxel.
+        const Eigen::Vector3f gn = og + sc * d;
+        const Eigen::Vector3i v(static_cast<int>(gn.x()), static_cast<int>(gn.y()),
+                                static_cast<int>(gn.z()));
+        auto observed = [&](const Eigen::Vector3i& q, float& t) {
+          if ((q.array() < 0).any() || (q.array() >= dims.array()).any()) return false;
+          const uint32_t w = vol.at(q.x(), q.y(), q.z());
+          if (VoxelWeight(w) == 0) return false;
+          t = VoxelTsdf(w);
+          return true;
+        };
+        float t_v = 0;
+        ok = observed(v, t_v);
+        for (int a = 0; a < 3 && ok; ++a) {
+          Eigen::Vector3i e = Eigen::Vector3i::Zero();
+          e[a] = 1;
+          float t1 = 0, t0 = 0;
+          const bool ok1 = observed(v + e, t1), ok0 = observed(v - e, t0);
+          if (ok1 && ok0) {
+            grad[a] = t1 - t0;
+          } else if (ok1 || ok0) {
+            grad[a] = 2.0f * (ok1 ? t1 - t_v : t_v - t0);
+          } else {
+            ok = false;
+          }
+        }
+        if (!ok) return false;
+      }
       const float len = grad.norm();
       if (!(len > 0)) return false;
       hit.point = pc;
@@ -191,7 +237,8 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
             if (hint < 0) ok = false;  // nothing to look for along this ray
           }
           ok = ok && t0 < t1 &&
-               MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction, hit);
+               MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction,
+                        options.nearest_fallback, hit);
         }
         if (ok) {
           out.vertices(x, y) = hit.point;

@@ -81,6 +81,8 @@ InteractionPipeline::InteractionPipeline(const fusion::FusionOptions& fusion,
       tracker_(options.touch.tracker),
       objects_(options.objects, fusion) {
   fusion_.Check();
+  // Touch needs the background under a fingertip even on steep, curved surfaces.
+  if (options_.touch.fill_steep_background) fusion_.raycast.nearest_fallback = true;
   const float voxel = fusion_.volume.size_m / fusion_.volume.resolution;
   volume_ = fusion::TsdfVolume(Eigen::Vector3i::Constant(fusion_.volume.resolution), voxel,
                                fusion::VolumeOrigin(fusion_.volume));

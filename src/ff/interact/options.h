@@ -58,6 +58,10 @@ struct TouchOptions {
   // 320x240 is ~14 mm at 0.9 m, more than a fingertip's radius.
   int surface_search_px = 4;
   float max_tangent_offset_m = 0.005f;  // the foot point within this of the nearest vertex
+  // The background raycast keeps surfaces next to unobserved voxels (RaycastOptions::
+  // nearest_fallback): without it a teapot's side seen steeply is a hole in the background, and
+  // a finger touching it cannot be found.
+  bool fill_steep_background = true;
   // A patch touches when its `touch_percentile` distance is under `touch_distance_m`: the rim
   // of a fingertip on a surface meets it, one hovering 1 cm above stays about 8 mm clear.
   float touch_distance_m = 0.0095f;
