@@ -129,7 +129,7 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       Eigen::Vector3f grad;
       bool ok = true;
       float f_centre = 0;
-      const bool have_centre = vol.SampleTrilinearGrid(gc, f_centre);
+      int have_centre = -1;  // sampled only when a one-sided difference needs it
       for (int a = 0; a < 3 && ok; ++a) {
         Eigen::Vector3f e = Eigen::Vector3f::Zero();
         e[a] = 1.0f;
@@ -138,7 +138,9 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
         const bool ok0 = vol.SampleTrilinearGrid(gc - e, f0);
         if (ok1 && ok0) {
           grad[a] = f1 - f0;
-        } else if (have_centre && (ok1 || ok0)) {
+        } else if ((ok1 || ok0) &&
+                   (have_centre < 0 ? (have_centre = vol.SampleTrilinearGrid(gc, f_centre))
+                                    : have_centre) > 0) {
           grad[a] = 2.0f * (ok1 ? f1 - f_centre : f_centre - f0);
         } else {
           ok = false;
