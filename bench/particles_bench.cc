@@ -6,7 +6,9 @@
 // become the static particles and 20,000 dynamic particles are dropped over the desk and the
 // floor around it. Measured (S: sub-steps per Step(), 8 = ParticleOptions defaults, 4 = softer
 // and cheaper; M: 0 = neighbour lists rebuilt every sub-step and no sleeping (the plain DEM),
-// 1 = lists with the default skin, 2 = lists and sleeping (the defaults)):
+// 1 = lists with the default skin, 2 = lists and sleeping (the defaults), 3 = the soft contact
+// solver (ParticleOptions::Soft(): implicit soft contacts, 4 Jacobi iterations and a relax pass
+// per sub-step, lists and sleeping) at S = 2 sub-steps, spring 2500 (S = 4: spring 10000)):
 //   BM_StaticExtraction       surface voxels of the fused volume -> static particles
 //   BM_SetStatic              binning them into the physics grid (sort)
 //   BM_PhysicsStep/S/M        one Step() (1/30 s of simulation) from 1.5 s after the drop, when
@@ -16,10 +18,11 @@
 //   BM_HandSweep/8/2          2 s of a kinematic "hand" (a 60 x 10 cm patch of foreground
 //                             points) sweeping through the settled heap on the desk at 0.4 m/s
 //   BM_TrackingOnly           one sim frame through fusion::Pipeline (the reference)
-//   BM_TrackingPlusPhysics/M/C  one frame through the Pipeline and one Step() (8 sub-steps) per
-//                             iteration over the 10 s drop window; C = 1 runs the Step() on a
-//                             second thread while the Pipeline runs (both use both cores)
-//   BM_TrackingPlusHand/C     the same over the hand sweep
+//   BM_TrackingPlusPhysics/M/C  one frame through the Pipeline and one Step() (8 sub-steps; 2
+//                             for M = 3) per iteration over the 10 s drop window; C = 1 runs
+//                             the Step() on a second thread while the Pipeline runs (both use
+//                             both cores)
+//   BM_TrackingPlusHand/M/C   the same over the hand sweep
 // Frames 30..89 are rendered once up front and replayed back and forth (30..89..30), so the
 // camera moves continuously and rendering is not timed. Gravity is the scene's -z rotated
 // into the fusion frame (the first camera's).
@@ -132,6 +135,17 @@ Room& GetRoom() {
 // speed 0.45 m/s). Mode: 0 = plain DEM (lists rebuilt every sub-step, no sleeping), 1 = lists
 // with the default skin, no sleeping, 2 = the defaults (lists and sleeping).
 particles::ParticleOptions Configure(particles::ParticleOptions o, int substeps, int mode) {
+  if (mode == 3) {
+    const particles::ParticleOptions soft = particles::ParticleOptions::Soft();
+    o.solver = soft.solver;
+    o.iterations = soft.iterations;
+    o.neighbour_skin_m = soft.neighbour_skin_m;
+    o.substeps = substeps;
+    // The same spring * h^2 (0.7) as Soft() at 2 sub-steps: 4 sub-steps take the explicit
+    // defaults' spring (a resting particle sinks 1 mm instead of 4 mm).
+    o.spring = soft.spring * static_cast<float>(substeps * substeps) / 4;
+    return o;
+  }
   if (substeps == 4) {
     o.substeps = 4;
     o.spring = 2500;
@@ -282,7 +296,7 @@ void BM_PhysicsStep(benchmark::State& state) {
   if (png && state.range(0) == 8 && state.range(1) == 2) RenderParticles(room, *sys, png);
   PhysicsCounters(state, *sys, state.iterations(), sys->neighbour_rebuilds() - rebuilds0);
 }
-BENCHMARK(BM_PhysicsStep)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})
+BENCHMARK(BM_PhysicsStep)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})->Args({2, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(3.0);
 
 // One iteration = the 10 s after a drop (300 Step()s); per-phase milliseconds per step.
@@ -313,7 +327,7 @@ void BM_Drop(benchmark::State& state) {
   state.counters["cpu_ms_per_step_0_2s"] = early_cpu / (60 * runs);
   state.counters["cpu_ms_per_step_5_10s"] = late_cpu / (150 * runs);
 }
-BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})
+BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})->Args({2, 3})->Args({4, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 // One iteration = the 2 s hand sweep through the settled heap.
@@ -344,7 +358,7 @@ void BM_HandSweep(benchmark::State& state) {
   state.counters["most_awake"] = most_awake;
   state.counters["foreground"] = sys->num_foreground();
 }
-BENCHMARK(BM_HandSweep)->Args({8, 2})
+BENCHMARK(BM_HandSweep)->Args({8, 2})->Args({2, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 // Frames kFusedFrames.. played forward then backward, so the camera path stays continuous.
@@ -419,21 +433,23 @@ void TrackAndStep(benchmark::State& state, fusion::Pipeline& pipeline, particles
 void BM_TrackingPlusPhysics(benchmark::State& state) {
   FF_NEED_ROOM(state);
   fusion::Pipeline pipeline = *room.pipeline;  // a copy: each benchmark starts from the fused model
-  auto sys = DroppedSystem(room, 8, static_cast<int>(state.range(0)));
+  const int mode = static_cast<int>(state.range(0));
+  auto sys = DroppedSystem(room, mode == 3 ? 2 : 8, mode);
   TrackAndStep(state, pipeline, *sys, state.range(1) != 0, [](int64_t) {});
 }
-BENCHMARK(BM_TrackingPlusPhysics)->Args({2, 0})->Args({2, 1})
+BENCHMARK(BM_TrackingPlusPhysics)->Args({2, 0})->Args({2, 1})->Args({3, 0})->Args({3, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(kSettleSteps);
 
 // The hand sweep with tracking (60 iterations).
 void BM_TrackingPlusHand(benchmark::State& state) {
   FF_NEED_ROOM(state);
   fusion::Pipeline pipeline = *room.pipeline;
-  particles::ParticleSystem sys = SettledSystem(room, 8, 2);
-  TrackAndStep(state, pipeline, sys, state.range(0) != 0,
+  const int mode = static_cast<int>(state.range(0));
+  particles::ParticleSystem sys = SettledSystem(room, mode == 3 ? 2 : 8, mode);
+  TrackAndStep(state, pipeline, sys, state.range(1) != 0,
                [&](int64_t i) { MoveHand(room, static_cast<int>(i), sys); });
 }
-BENCHMARK(BM_TrackingPlusHand)->Arg(0)->Arg(1)
+BENCHMARK(BM_TrackingPlusHand)->Args({2, 0})->Args({2, 1})->Args({3, 0})->Args({3, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(kSweepSteps);
 
 }  // namespace

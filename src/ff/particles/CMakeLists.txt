@@ -1,7 +1,7 @@
 # ff::particles: DEM particle physics on the KinectFusion reconstruction (thesis 5.2.4): static
 # particles from the TSDF surface, kinematic foreground particles, dynamic particles.
 ff_add_library(particles
-  SOURCES grid.cc particle_system.cc static_particles.cc
+  SOURCES grid.cc particle_system.cc soft_contacts.cc static_particles.cc
   HEADERS grid.h particle_system.h static_particles.h
   DEPS ff::core ff::fusion)
 # Squared distances are never negative, so sqrt needs no errno: lets the contact loops vectorise.

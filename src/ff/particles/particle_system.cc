@@ -24,17 +24,30 @@ void ParticleOptions::Check() const {
   FF_CHECK(positive(max_speed_mps), "ParticleOptions.max_speed_mps must be positive, got ",
            max_speed_mps);
   const float h = dt_s / substeps;
-  FF_CHECK(std::sqrt(spring) * h <= 0.5f, "ParticleOptions: sub-step ", h,
-           " s is too long for spring ", spring, " (sqrt(spring) * dt / substeps = ",
-           std::sqrt(spring) * h, " must be <= 0.5 for stable piles): raise substeps or lower spring");
-  FF_CHECK((damping + shear) * h <= 0.15f, "ParticleOptions: (damping + shear) * dt / substeps = ",
-           (damping + shear) * h, " must be <= 0.15 for stable piles: raise substeps");
-  FF_CHECK(max_speed_mps * h <= radius_m, "ParticleOptions: max_speed_mps * dt / substeps (",
-           max_speed_mps * h, " m) exceeds the radius (", radius_m,
-           " m): particles could tunnel; lower the speed or raise substeps");
-  FF_CHECK(max_speed_mps < std::sqrt(spring) * radius_m, "ParticleOptions: max_speed_mps (",
-           max_speed_mps, ") must stay below sqrt(spring) * radius_m (", std::sqrt(spring) * radius_m,
-           "): a faster particle pushes through a contact");
+  if (solver == ContactSolver::kExplicit) {
+    FF_CHECK(std::sqrt(spring) * h <= 0.5f, "ParticleOptions: sub-step ", h,
+             " s is too long for spring ", spring, " (sqrt(spring) * dt / substeps = ",
+             std::sqrt(spring) * h,
+             " must be <= 0.5 for stable piles): raise substeps, lower spring or use the soft solver");
+    FF_CHECK((damping + shear) * h <= 0.15f, "ParticleOptions: (damping + shear) * dt / substeps = ",
+             (damping + shear) * h, " must be <= 0.15 for stable piles: raise substeps");
+    FF_CHECK(max_speed_mps * h <= radius_m, "ParticleOptions: max_speed_mps * dt / substeps (",
+             max_speed_mps * h, " m) exceeds the radius (", radius_m,
+             " m): particles could tunnel; lower the speed or raise substeps");
+    FF_CHECK(max_speed_mps < std::sqrt(spring) * radius_m, "ParticleOptions: max_speed_mps (",
+             max_speed_mps, ") must stay below sqrt(spring) * radius_m (",
+             std::sqrt(spring) * radius_m, "): a faster particle pushes through a contact");
+  } else {
+    FF_CHECK(solver == ContactSolver::kSoft, "ParticleOptions.solver: unknown solver ",
+             static_cast<int>(solver));
+    FF_CHECK(iterations >= 1 && iterations <= 100,
+             "ParticleOptions.iterations must be in [1, 100], got ", iterations);
+    // The soft solver stops the listed neighbours before they overlap, but a particle that is
+    // not listed must not pass a sphere's centre within one sub-step.
+    FF_CHECK(max_speed_mps * h <= 2 * radius_m, "ParticleOptions: max_speed_mps * dt / substeps (",
+             max_speed_mps * h, " m) exceeds the diameter (", 2 * radius_m,
+             " m): particles could tunnel; lower the speed or raise substeps");
+  }
   FF_CHECK(non_negative(neighbour_skin_m) && neighbour_skin_m <= 2 * radius_m,
            "ParticleOptions.neighbour_skin_m must be in [0, 2 * radius_m], got ", neighbour_skin_m);
   FF_CHECK(non_negative(sleep_speed_mps), "ParticleOptions.sleep_speed_mps must be >= 0, got ",
@@ -53,6 +66,16 @@ void ParticleOptions::Check() const {
            "ParticleOptions.max_foreground must be in [0, 2^24], got ", max_foreground);
   // The grid: one diameter plus the skin per cell over the bounds (throws when too large).
   GridGeometry::Make(bounds_min_m, bounds_max_m, 2 * radius_m + neighbour_skin_m);
+}
+
+ParticleOptions ParticleOptions::Soft() {
+  ParticleOptions o;
+  o.solver = ContactSolver::kSoft;
+  o.substeps = 2;
+  o.iterations = 4;
+  o.spring = 2500;  // spring * h^2 = 0.7: see particle_system.h
+  o.neighbour_skin_m = 0.006f;
+  return o;
 }
 
 namespace {
@@ -182,6 +205,21 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
     a->resize(n);
   wake_.assign(n, 0);
   fast_.assign(n, 0);
+  for (auto* a : {&scache_n_, &srow_, &tsrow_}) a->resize(n);
+  scache_gen_.assign(n, 0);
+  for (auto* a : {&scache_x_, &scache_y_, &scache_z_}) a->resize(n);
+  if (options_.solver == ContactSolver::kSoft) {
+    for (auto* a : {&list_dyn_prev_, &list_static_prev_, &list_fg_prev_, &num_contacts_}) a->resize(n);
+    row_.assign(n, UINT32_MAX);
+    trow_.resize(n);
+    wall_state_.resize(3 * n);
+    twall_state_.resize(3 * n);
+    const std::size_t nv = n + static_cast<std::size_t>(options_.max_foreground) + 1;
+    for (auto& buffer : iv_)
+      for (auto& a : buffer) a.assign(nv, 0.0f);
+    for (auto& a : sv_) a.resize(n);
+    split_.assign(nv, 0.0f);
+  }
   fast_list_.reserve(n);
   fast_cells_.resize(n);
   for (auto* a : {&eax_, &eay_, &eaz_}) a->resize(n);
@@ -211,6 +249,8 @@ int ParticleSystem::SetStatic(const std::vector<Eigen::Vector3f>& positions) {
            "ParticleSystem::SetStatic: ", positions.size(), " points exceed max_static (",
            options_.max_static, ")");
   static_.Build(grid_, options_.bounds_min_m, options_.bounds_max_m, positions, nullptr);
+  static_changed_ = true;  // static slots changed: no impulses carry over for them
+  ++static_gen_;           // nor cached static neighbours
   std::fill_n(still_.begin(), n_, 0u);  // the support may have changed under sleeping particles
   rebuild_ = true;
   return static_.size();
@@ -301,7 +341,13 @@ void ParticleSystem::AddDynamic(const std::vector<Eigen::Vector3f>& positions,
     vy_[n_] = velocities[i].y();
     vz_[n_] = velocities[i].z();
     id_[n_] = next_id_++;
+    srow_[n_] = static_cast<uint32_t>(n_);  // rows are slots at addition (none is ever removed)
+    scache_gen_[n_] = 0;                    // no cached static neighbours
     still_[n_] = 0;  // awake, and it wakes its neighbours
+    if (options_.solver == ContactSolver::kSoft) {
+      row_[n_] = UINT32_MAX;  // no contacts yet
+      for (int a = 0; a < 3; ++a) wall_state_[3 * n_ + a] = ContactState();
+    }
   }
   Rebin();
   rebuild_ = true;
@@ -337,6 +383,7 @@ void ParticleSystem::ClearDynamic() {
   n_ = 0;
   table_.Build(cells_.data(), 0);
   fast_list_.clear();
+  have_prev_lists_ = false;
   rebuild_ = true;
 }
 
@@ -354,7 +401,18 @@ void ParticleSystem::Rebin() {
     tvz_[s] = vz_[i];
     tid_[s] = id_[i];
     tstill_[s] = still_[i];
+    tsrow_[s] = srow_[i];
   });
+  std::swap(srow_, tsrow_);
+  if (options_.solver == ContactSolver::kSoft) {
+    ParallelFor(0, n_, [&](int s) {
+      const uint32_t i = order[s];
+      trow_[s] = row_[i];
+      for (int a = 0; a < 3; ++a) twall_state_[3 * s + a] = wall_state_[3 * i + a];
+    });
+    std::swap(row_, trow_);
+    std::swap(wall_state_, twall_state_);
+  }
   std::swap(x_, tx_);
   std::swap(y_, ty_);
   std::swap(z_, tz_);
@@ -390,18 +448,53 @@ uint32_t ParticleSystem::ListOf(int i) {
   // find their own pairs.
   add(table_, x0_.data(), y0_.data(), z0_.data(), fast_.data(), static_cast<uint32_t>(i));
   const uint32_t nd = count;
-  if (static_.size() > 0)
-    add(static_.table, static_.x.data(), static_.y.data(), static_.z.data(), nullptr, UINT32_MAX);
+  if (static_.size() > 0) {
+    // The static neighbours cached within half the skin of here hold every static particle
+    // within 2r + skin / 2 of this build position: all that can come within 2r of the
+    // particle before the next rebuild (it moves less than half the skin until then). Extra
+    // entries cost only a distance test. Otherwise query the grid and cache the result.
+    const std::size_t row = srow_[i];
+    uint32_t* cached = scache_.data() + row * cap;
+    const float ex = px - scache_x_[row], ey = py - scache_y_[row], ez = pz - scache_z_[row];
+    const float half_skin = 0.5f * options_.neighbour_skin_m;
+    if (scache_gen_[row] == static_gen_ && scache_cap_ == list_cap_ &&
+        ex * ex + ey * ey + ez * ez < half_skin * half_skin) {
+      const uint32_t m = scache_n_[row];
+      for (uint32_t q = 0; q < m; ++q) out[std::min<std::size_t>(count + q, cap - 1)] = cached[q];
+      count += m;
+    } else {
+      add(static_.table, static_.x.data(), static_.y.data(), static_.z.data(), nullptr, UINT32_MAX);
+      if (count <= cap && scache_cap_ == list_cap_) {
+        std::copy(out + nd, out + count, cached);
+        scache_n_[row] = count - nd;
+        scache_x_[row] = px;
+        scache_y_[row] = py;
+        scache_z_[row] = pz;
+        scache_gen_[row] = static_gen_;
+      }
+    }
+  }
   const uint32_t ns = count - nd;
   if (fg_.size() > 0) add(fg_.table, fg_.x.data(), fg_.y.data(), fg_.z.data(), nullptr, UINT32_MAX);
   list_dyn_[i] = nd;
   list_static_[i] = ns;
   list_fg_[i] = count - nd - ns;
+  if (options_.solver == ContactSolver::kSoft && count <= cap)
+    std::fill_n(state_.begin() + static_cast<std::ptrdiff_t>(i * cap), count, ContactState());
   return count;
 }
 
 void ParticleSystem::BuildLists() {
   ++rebuilds_;
+  const bool soft = options_.solver == ContactSolver::kSoft;
+  if (soft) {  // keep the previous lists and their impulses for CarryContactState
+    std::swap(list_, list_prev_);
+    std::swap(state_, state_prev_);
+    std::swap(list_dyn_, list_dyn_prev_);
+    std::swap(list_static_, list_static_prev_);
+    std::swap(list_fg_, list_fg_prev_);
+    list_cap_prev_ = list_cap_;
+  }
   std::copy_n(x_.begin(), n_, x0_.begin());
   std::copy_n(y_.begin(), n_, y0_.begin());
   std::copy_n(z_.begin(), n_, z0_.begin());
@@ -414,7 +507,8 @@ void ParticleSystem::BuildLists() {
   fast_list_.clear();
   for (int i = 0; i < n_; ++i) {
     const float v2 = vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i];
-    fast_[i] = options_.neighbour_skin_m > 0 && still_[i] < sleep_substeps_ && v2 > v_fast * v_fast;
+    fast_[i] = !soft && options_.neighbour_skin_m > 0 && still_[i] < sleep_substeps_ &&
+               v2 > v_fast * v_fast;
     if (fast_[i]) fast_list_.push_back(static_cast<uint32_t>(i));
   }
   if (static_cast<int>(fast_list_.size()) > n_ / kFastFraction) {
@@ -425,6 +519,13 @@ void ParticleSystem::BuildLists() {
   for (;;) {
     const std::size_t cap = static_cast<std::size_t>(list_cap_);
     if (list_.size() < static_cast<std::size_t>(n_) * cap) list_.resize(static_cast<std::size_t>(n_) * cap);
+    if (scache_cap_ != list_cap_ || scache_.size() < list_.size()) {
+      // A new row length (or more rows): the cached static neighbours are laid out anew.
+      scache_.resize(std::max(scache_.size(), list_.size()));
+      scache_cap_ = list_cap_;
+      ++static_gen_;
+    }
+    if (soft && state_.size() < list_.size()) state_.resize(list_.size());
     std::atomic<uint32_t> most{0};
     ParallelForDynamic(0, n_, 256, [&](int i) {
       list_dyn_[i] = list_static_[i] = list_fg_[i] = 0;
@@ -456,6 +557,7 @@ void ParticleSystem::BuildLists() {
     const uint32_t m = most.load();
     list_cap_ = static_cast<int>((m + m / 4 + 15) / 16 * 16);
   }
+  if (soft) CarryContactState();
 }
 
 void ParticleSystem::FastPass(float h, bool& woke) {
@@ -554,7 +656,12 @@ void ParticleSystem::FastPass(float h, bool& woke) {
 
 void ParticleSystem::Step() {
   const float h = options_.dt_s / options_.substeps;
-  for (int s = 0; s < options_.substeps; ++s) SubStep(h);
+  for (int s = 0; s < options_.substeps; ++s) {
+    if (options_.solver == ContactSolver::kSoft)
+      SoftSubStep(h);
+    else
+      SubStep(h);
+  }
   time_s_ += options_.dt_s;
 }
 

@@ -32,6 +32,21 @@
 // foreground neighbour never sleeps, and SetStatic wakes everything. A sleeping particle has
 // no list; a woken one gets the list it would have got at the last rebuild (from the build
 // positions), so waking costs no rebuild.
+// Two contact solvers (ParticleOptions::solver):
+//   kExplicit  the DEM above: forces from the overlaps, symplectic Euler; stable only while
+//              sqrt(spring) * h <= 0.5 (8 sub-steps per 1/30 s frame at the default spring)
+//   kSoft      the same spring / damping / shear as soft constraints solved implicitly at the
+//              velocity level (as Box2D / ODE soft contacts; soft_contacts.cc): per sub-step,
+//              Jacobi iterations with mass splitting over the dynamic pairs and a Gauss-Seidel
+//              sweep over each particle's contacts with static / foreground particles and
+//              walls; a contact's normal impulse is lambda = h (spring * overlap_end - damping
+//              * v_n,end) >= 0 with overlap_end = overlap - h v_n,end (speculative: a listed
+//              neighbour is stopped before it overlaps), its shear impulse h * shear * v_t,end;
+//              then one relax pass (no spring) gives the velocities kept. Impulses are kept per
+//              list entry and warm-start the next sub-step (carried over rebuilds by particle).
+//              No stability limit on the sub-step, but 4 iterations converge only while
+//              spring * h^2 <= ~0.7 (Soft(): 2 sub-steps, spring 2500) and do not carry stacks
+//              deeper than a layer or two (docs/particles.md): an option, not the default.
 // All particles have the same mass, so forces are written per unit mass (accelerations), and
 // pair accelerations are equal and opposite: momentum is conserved by dynamic-dynamic contacts.
 // Buffers are sized by the max_* options at construction; Step() allocates only when the
@@ -49,6 +64,11 @@
 #include "ff/particles/grid.h"
 
 namespace ff::particles {
+
+enum class ContactSolver {
+  kExplicit,  // DEM forces, symplectic Euler (needs short sub-steps: see substeps)
+  kSoft,      // implicit soft contacts, Jacobi iterations (1-2 sub-steps per frame)
+};
 
 struct ParticleOptions {
   float radius_m = 0.01f;     // every sphere; the grid cell is one diameter (2 cm: a marble)
@@ -88,10 +108,19 @@ struct ParticleOptions {
   // The simulation box (walls), world frame, metres: e.g. the fusion volume's extent.
   Eigen::Vector3f bounds_min_m = Eigen::Vector3f(-1, -1, -1);
   Eigen::Vector3f bounds_max_m = Eigen::Vector3f(1, 1, 1);
+  ContactSolver solver = ContactSolver::kExplicit;
+  // Jacobi iterations per sub-step of the soft solver (each a pass over the active contacts;
+  // warm starting carries the impulses from sub-step to sub-step). Unused by kExplicit.
+  int iterations = 4;
   int max_dynamic = 1 << 16;      // buffer sizes, allocated once
   int max_static = 1 << 22;
   int max_foreground = 1 << 16;
   void Check() const;
+  /// The soft solver at 2 sub-steps per frame (h = 16.7 ms), 4 iterations, spring 2500
+  /// (spring * h^2 = 0.7; a resting particle sinks 4 mm per contact), skin 6 mm, everything
+  /// else as the defaults (max_speed_mps * h = 15 mm <= 2 r: nothing passes a sphere centre
+  /// in a sub-step).
+  static ParticleOptions Soft();
 };
 
 /// Totals over the dynamic particles. Energies are per kilogram of particle mass (all
@@ -179,6 +208,10 @@ class ParticleSystem {
   };
 
   void SubStep(float h);
+  void SoftSubStep(float h);  // soft_contacts.cc
+  // After BuildLists with the soft solver: each new list entry takes the impulses the same
+  // pair had in the previous lists (by particle: row_ maps slots to previous list rows).
+  void CarryContactState();
   void Rebin();       // cell ids of x_.., radix sort, reorder every dynamic array into cell order
   void BuildLists();  // neighbour lists of every dynamic particle from the three cell tables
   // Particle i's list from the build positions x0_..; returns its length (it was written only
@@ -217,6 +250,40 @@ class ParticleSystem {
   std::vector<uint32_t> list_, list_dyn_, list_static_, list_fg_;
   int list_cap_ = 48;
   std::vector<float> x0_, y0_, z0_;
+  // Soft solver. Per list entry: accumulated normal impulse and shear impulse (per unit mass,
+  // m/s), the previous lists' copies (for the carry-over at a rebuild) and per particle the
+  // three walls' impulses. row_[slot]: the particle's row in the previous lists (UINT32_MAX:
+  // none), permuted with the other arrays by Rebin.
+  struct ContactState {
+    float lam = 0, jx = 0, jy = 0, jz = 0;
+  };
+  // An active contact of one sub-step: where the other particle's velocity is in the iterate
+  // arrays, its list entry, the normal (towards it), the overlap and the impulses.
+  struct SoftContact {
+    uint32_t v, q;
+    float nx, ny, nz, overlap;
+    ContactState s;
+  };
+  std::vector<ContactState> state_, state_prev_, wall_state_, twall_state_;  // walls: 3 per slot
+  std::vector<uint32_t> list_prev_, list_dyn_prev_, list_static_prev_, list_fg_prev_;
+  int list_cap_prev_ = 0;
+  bool have_prev_lists_ = false, static_changed_ = false;
+  std::vector<uint32_t> row_, trow_;
+  std::vector<SoftContact> contacts_;  // n * list_cap_ slab
+  std::vector<uint32_t> num_contacts_;
+  // Jacobi iterates (dynamic slots, then the foreground's velocities, then one zero for the
+  // static set), v + g h, and the active contacts per slot (0 past the dynamic ones: infinite
+  // mass) as a float for the mass splitting.
+  std::vector<float> iv_[2][3], sv_[3], split_;
+  // Static neighbours cached per particle (rows in order of addition; srow_[slot] is the row,
+  // permuted by Rebin): the slots of the static set within 2r + skin of where the row was
+  // built (scache_x_..), valid while scache_gen_[row] == static_gen_ (SetStatic and list
+  // growth bump it). Static particles never move, so a rebuild copies them instead of
+  // querying the static grid while the particle is within half the skin of that position.
+  std::vector<uint32_t> scache_, scache_n_, scache_gen_, srow_, tsrow_;
+  std::vector<float> scache_x_, scache_y_, scache_z_;
+  uint32_t static_gen_ = 1;
+  int scache_cap_ = 0;
   bool rebuild_ = true;  // a set changed: re-bin and rebuild before the next sub-step
   int64_t rebuilds_ = 0;
   double time_s_ = 0;

@@ -21,9 +21,25 @@ namespace {
 
 using Eigen::Vector3f;
 
+// The defaults with the given contact solver (the soft one as ParticleOptions::Soft()).
+ParticleOptions Defaults(ContactSolver solver = ContactSolver::kExplicit) {
+  return solver == ContactSolver::kSoft ? ParticleOptions::Soft() : ParticleOptions();
+}
+
+// Tests that hold for both solvers.
+class BySolver : public ::testing::TestWithParam<ContactSolver> {
+ protected:
+  bool soft() const { return GetParam() == ContactSolver::kSoft; }
+};
+INSTANTIATE_TEST_SUITE_P(Solvers, BySolver,
+                         ::testing::Values(ContactSolver::kExplicit, ContactSolver::kSoft),
+                         [](const ::testing::TestParamInfo<ContactSolver>& p) {
+                           return p.param == ContactSolver::kSoft ? "Soft" : "Explicit";
+                         });
+
 // No gravity, the bounds far away: a space where only the particles act.
-ParticleOptions FreeSpace() {
-  ParticleOptions o;
+ParticleOptions FreeSpace(ContactSolver solver = ContactSolver::kExplicit) {
+  ParticleOptions o = Defaults(solver);
   o.gravity_mps2 = Vector3f::Zero();
   o.bounds_min_m = Vector3f(-0.5f, -0.5f, -0.5f);
   o.bounds_max_m = Vector3f(0.5f, 0.5f, 0.5f);
@@ -97,8 +113,8 @@ TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
   }
 }
 
-TEST(Particles, DroppedParticleComesToRestOneDiameterAboveStaticPlane) {
-  ParticleOptions o;
+TEST_P(BySolver, DroppedParticleComesToRestOneDiameterAboveStaticPlane) {
+  ParticleOptions o = Defaults(GetParam());
   o.bounds_min_m = Vector3f(-0.3f, -0.3f, -0.2f);
   o.bounds_max_m = Vector3f(0.3f, 0.3f, 0.6f);
   const float r = o.radius_m;
@@ -114,15 +130,18 @@ TEST(Particles, DroppedParticleComesToRestOneDiameterAboveStaticPlane) {
     for (int n = 0; n < sys.num_dynamic(); ++n) lowest = std::min(lowest, sys.position(n).z());
   }
   EXPECT_GT(lowest, 1.0f * r) << "a particle sank into the plane";
+  // It sinks about g / spring into its contacts (1 mm for the explicit defaults, 4 mm for the
+  // soft solver's softer spring).
+  const float sink = std::abs(o.gravity_mps2.z()) / o.spring;
   for (int n = 0; n < sys.num_dynamic(); ++n) {
-    EXPECT_GT(sys.position(n).z(), 1.8f * r) << "particle " << sys.ids()[n];
+    EXPECT_GT(sys.position(n).z(), std::min(1.8f * r, 2 * r - sink)) << "particle " << sys.ids()[n];
     EXPECT_LT(sys.position(n).z(), 2.02f * r) << "particle " << sys.ids()[n];
     EXPECT_LT(sys.velocity(n).norm(), 0.01f) << "particle " << sys.ids()[n];
   }
 }
 
-TEST(Particles, HeadOnCollisionConservesMomentum) {
-  ParticleSystem sys(FreeSpace());
+TEST_P(BySolver, HeadOnCollisionConservesMomentum) {
+  ParticleSystem sys(FreeSpace(GetParam()));
   const Vector3f v0(0.6f, 0.02f, 0.0f), v1(-0.3f, 0.0f, 0.01f);
   sys.AddDynamic({Vector3f(-0.1f, 0.0f, 0.0f), Vector3f(0.1f, 0.004f, 0.0f)}, {v0, v1});
   const Eigen::Vector3d p0 = (v0 + v1).cast<double>();
@@ -138,8 +157,17 @@ TEST(Particles, HeadOnCollisionConservesMomentum) {
     (sys.ids()[n] == 0 ? left_v : right_v) = sys.velocity(n);
   }
   EXPECT_LT(left_p.x(), right_p.x());
-  EXPECT_LT(left_v.x(), right_v.x());
-  EXPECT_LT(left_v.x(), 0.0f);  // it came in at +0.6 m/s
+  if (soft()) {
+    // The soft solver's contacts are inelastic (its relax pass keeps no velocity from the
+    // spring pushing the overlap apart): they end moving together, not apart, and no faster
+    // than they came.
+    const Vector3f n = (right_p - left_p).normalized();
+    EXPECT_GE((right_v - left_v).dot(n), -1e-4f);
+    EXPECT_LE(sys.Stats().kinetic_energy, 0.5 * (v0.squaredNorm() + v1.squaredNorm()));
+  } else {
+    EXPECT_LT(left_v.x(), right_v.x());
+    EXPECT_LT(left_v.x(), 0.0f);  // it came in at +0.6 m/s
+  }
 }
 
 double CollisionEnergyRatio(float damping, float shear) {
@@ -185,8 +213,8 @@ TEST(Particles, DampingDissipatesEnergy) {
   EXPECT_LT(sys.Stats().max_speed_mps, 0.05);  // at rest after 3 s
 }
 
-TEST(Particles, StayInsideTheBounds) {
-  ParticleOptions o;
+TEST_P(BySolver, StayInsideTheBounds) {
+  ParticleOptions o = Defaults(GetParam());
   o.bounds_min_m = Vector3f(-0.1f, -0.08f, 0.0f);
   o.bounds_max_m = Vector3f(0.1f, 0.08f, 0.2f);
   ParticleSystem sys(o);
@@ -210,19 +238,21 @@ TEST(Particles, StayInsideTheBounds) {
           << "step " << s << " particle " << sys.ids()[n] << " at " << q.transpose();
     }
   }
-  // After 3 s the heap rests against the walls: no centre closer to a wall than 0.8 radius
-  // (the wall springs hold them; the hard clamp at the bounds only catches violent impacts).
+  // After 3 s the heap rests against the walls: no centre closer to a wall than 0.8 radius, or
+  // twice the sink g / spring less than a radius for a softer spring (the wall springs hold
+  // them; the hard clamp at the bounds only catches violent impacts).
+  const float margin = std::min(0.8f * r, r - 2 * o.gravity_mps2.norm() / o.spring);
   for (int n = 0; n < sys.num_dynamic(); ++n) {
     const Vector3f q = sys.position(n);
-    EXPECT_TRUE((q.array() > o.bounds_min_m.array() + 0.8f * r).all() &&
-                (q.array() < o.bounds_max_m.array() - 0.8f * r).all())
+    EXPECT_TRUE((q.array() > o.bounds_min_m.array() + margin).all() &&
+                (q.array() < o.bounds_max_m.array() - margin).all())
         << "particle " << sys.ids()[n] << " at " << q.transpose();
     EXPECT_LT(sys.velocity(n).norm(), 0.05f);
   }
 }
 
-TEST(Particles, MovingForegroundPushesRestingParticles) {
-  ParticleOptions o;
+TEST_P(BySolver, MovingForegroundPushesRestingParticles) {
+  ParticleOptions o = Defaults(GetParam());
   o.bounds_min_m = Vector3f(-0.3f, -0.2f, 0.0f);
   o.bounds_max_m = Vector3f(0.5f, 0.2f, 0.3f);
   const float r = o.radius_m;
@@ -313,6 +343,46 @@ TEST(Particles, NeighbourListsAndFastParticlesMatchFreshGridQueries) {
   EXPECT_LT(worst, 1e-4f);
 }
 
+// Particles sliding over a static plane: their static neighbours are cached between rebuilds
+// (re-queried only once a particle has moved half the skin from where they were cached), and
+// the motion is the same as with a fresh grid query every sub-step.
+TEST(Particles, CachedStaticNeighboursMatchFreshGridQueries) {
+  ParticleOptions fresh;
+  fresh.bounds_min_m = Vector3f(-0.3f, -0.3f, -0.1f);
+  fresh.bounds_max_m = Vector3f(0.3f, 0.3f, 0.3f);
+  fresh.sleep_speed_mps = 0;
+  ParticleOptions listed = fresh;
+  fresh.neighbour_skin_m = 0;
+  const float r = fresh.radius_m;
+  std::vector<Vector3f> p, v;
+  for (int i = 0; i < 10; ++i)
+    for (int j = 0; j < 10; ++j) {
+      p.emplace_back(-0.12f + i * 0.025f, -0.12f + j * 0.025f, 2.05f * r);
+      v.emplace_back(0.12f * (i % 3) - 0.12f, 0.1f * (j % 2), 0.0f);  // sliding, a few mm per step
+    }
+  ParticleSystem a(fresh), b(listed);
+  for (ParticleSystem* sys : {&a, &b}) {
+    sys->SetStatic(StaticPlane(0.0f, 0.78f * r, 0.25f));
+    sys->AddDynamic(p, v);
+  }
+  for (int s = 0; s < 15; ++s) {
+    a.Step();
+    b.Step();
+  }
+  EXPECT_LT(b.neighbour_rebuilds(), a.neighbour_rebuilds() / 2);
+  std::vector<Vector3f> pa(p.size()), pb(p.size());
+  for (int n = 0; n < a.num_dynamic(); ++n) pa[a.ids()[n]] = a.position(n);
+  for (int n = 0; n < b.num_dynamic(); ++n) pb[b.ids()[n]] = b.position(n);
+  float worst = 0, moved = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    worst = std::max(worst, (pa[i] - pb[i]).norm());
+    moved = std::max(moved, (pa[i] - p[i]).head<2>().norm());
+  }
+  EXPECT_GT(moved, listed.neighbour_skin_m) << "nothing moved far enough to refresh its static neighbours";
+  EXPECT_LT(worst, 1e-4f);
+  for (std::size_t i = 0; i < p.size(); ++i) EXPECT_GT(pb[i].z(), 1.5f * r) << i;  // on the plane
+}
+
 TEST(Particles, FastParticlesConserveMomentum) {
   ParticleOptions o = FreeSpace();
   o.sleep_speed_mps = 0;
@@ -331,8 +401,8 @@ TEST(Particles, FastParticlesConserveMomentum) {
   EXPECT_GT(sys.Stats().kinetic_energy, 0.0);
 }
 
-TEST(Particles, SleepingParticlesWakeWhenPushed) {
-  ParticleOptions o;
+TEST_P(BySolver, SleepingParticlesWakeWhenPushed) {
+  ParticleOptions o = Defaults(GetParam());
   o.bounds_min_m = Vector3f(-0.3f, -0.2f, 0.0f);
   o.bounds_max_m = Vector3f(0.5f, 0.2f, 0.3f);
   const float r = o.radius_m;
@@ -420,6 +490,131 @@ TEST(Particles, SleepingHeapSettlesAndHoldsItsEnergy) {
   EXPECT_NEAR(total(), settled, 1e-3 * std::abs(settled));
 }
 
+// The soft solver's collisions: no energy from nowhere without damping, and damping takes a
+// good part of it.
+double SoftCollisionEnergyRatio(float damping, float shear) {
+  ParticleOptions o = FreeSpace(ContactSolver::kSoft);
+  o.damping = damping;
+  o.shear = shear;
+  ParticleSystem sys(o);
+  sys.AddDynamic({Vector3f(-0.05f, 0, 0), Vector3f(0.05f, 0.005f, 0)},
+                 {Vector3f(0.5f, 0, 0), Vector3f(-0.5f, 0, 0)});
+  const double e0 = sys.Stats().kinetic_energy;
+  for (int s = 0; s < 20; ++s) sys.Step();
+  return sys.Stats().kinetic_energy / e0;
+}
+
+TEST(SoftSolver, CollisionsNeverGainEnergyAndDampingDissipates) {
+  const double undamped = SoftCollisionEnergyRatio(0, 0);
+  const double damped = SoftCollisionEnergyRatio(25, 4);
+  EXPECT_LE(undamped, 1.0);
+  EXPECT_GT(undamped, 0.0);  // they bounced (some of the energy comes back)
+  EXPECT_LT(damped, 0.8);
+}
+
+// The soft solver's heap: 100 particles dropped into a 20 x 20 cm box (one layer once landed:
+// its 4 Jacobi iterations per sub-step do not carry deep stacks, see docs/particles.md) fall,
+// never gain energy, rest by the contacts alone with sleeping off and fall asleep with it on.
+TEST(SoftSolver, DroppedLayerFallsRestsAndSleeps) {
+  for (const bool sleeping : {false, true}) {
+    ParticleOptions o = ParticleOptions::Soft();
+    if (!sleeping) o.sleep_speed_mps = 0;
+    o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+    o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+    // The explicit solver would need four times the sub-steps for this spring.
+    ParticleOptions explicit_o = o;
+    explicit_o.solver = ContactSolver::kExplicit;
+    EXPECT_THROW(explicit_o.Check(), Error);
+    ParticleSystem sys(o);
+    sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 100, 7);
+    auto total = [&] {
+      const ParticleStats st = sys.Stats();
+      return st.kinetic_energy + st.potential_energy;
+    };
+    const double start = total();
+    double highest = start;
+    for (int s = 0; s < 90; ++s) {
+      sys.Step();
+      highest = std::max(highest, total());
+    }
+    EXPECT_LE(highest, start + 1e-3 * std::abs(start));
+    const double settled = total();
+    EXPECT_LT(settled, start - 0.1 * 9.81 * 100);  // they fell at least 10 cm on average
+    float lowest = 1;
+    for (int n = 0; n < sys.num_dynamic(); ++n) lowest = std::min(lowest, sys.position(n).z());
+    EXPECT_GT(lowest, o.radius_m - 1.5f * 9.81f / o.spring);
+    for (int s = 0; s < 30; ++s) {
+      sys.Step();
+      EXPECT_NEAR(total(), settled, 0.002 * std::abs(settled)) << "step " << s;
+    }
+    EXPECT_LT(sys.Stats().max_speed_mps, 0.01);
+    if (sleeping) {
+      EXPECT_EQ(sys.Stats().num_asleep, 100);
+    }
+  }
+}
+
+// The impulses a contact has built up survive a rebuild of the lists (they are carried by
+// particle): a resting stack whose lists are rebuilt every frame stays where it is. Without
+// the carry-over every rebuild starts the contacts from zero and the stack sags.
+TEST(SoftSolver, CarriedImpulsesHoldAStackThroughRebuilds) {
+  ParticleOptions o = ParticleOptions::Soft();
+  o.sleep_speed_mps = 0;
+  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.3f);
+  const float r = o.radius_m;
+  ParticleSystem sys(o);
+  std::vector<Vector3f> p;
+  for (int k = 0; k < 4; ++k) p.emplace_back(0.0f, 0.0f, r + k * 2.0f * r);  // a column of four
+  sys.AddDynamic(p, std::vector<Vector3f>(p.size(), Vector3f::Zero()));
+  for (int s = 0; s < 60; ++s) sys.Step();  // 2 s to settle
+  const std::vector<Vector3f> before = sys.Positions();
+  const std::vector<uint32_t> ids_before(sys.ids().begin(), sys.ids().begin() + sys.num_dynamic());
+  const int64_t rebuilds = sys.neighbour_rebuilds();
+  for (int s = 0; s < 30; ++s) {
+    sys.ClearForeground();  // forces a rebuild
+    sys.Step();
+  }
+  EXPECT_GE(sys.neighbour_rebuilds() - rebuilds, 30);
+  std::vector<Vector3f> by_id_before(p.size()), by_id_after(p.size());
+  for (std::size_t n = 0; n < p.size(); ++n) by_id_before[ids_before[n]] = before[n];
+  for (int n = 0; n < sys.num_dynamic(); ++n) by_id_after[sys.ids()[n]] = sys.position(n);
+  float worst = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) worst = std::max(worst, (by_id_after[i] - by_id_before[i]).norm());
+  EXPECT_LT(worst, 2e-4f) << "the stack moved through the rebuilds";
+}
+
+// Two clusters colliding in free space with the lists rebuilt as they move (impulses carried
+// over each rebuild): momentum stays what it was.
+TEST(SoftSolver, ClusterCollisionConservesMomentum) {
+  ParticleOptions o = FreeSpace(ContactSolver::kSoft);
+  o.sleep_speed_mps = 0;
+  ParticleSystem sys(o);
+  std::vector<Vector3f> p, v;
+  const float r = o.radius_m;
+  for (int side = 0; side < 2; ++side)
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j)
+        for (int k = 0; k < 4; ++k) {
+          p.emplace_back((side ? 0.03f : -0.12f) + i * 2.05f * r, j * 2.05f * r + side * 0.007f,
+                         k * 2.05f * r);
+          v.emplace_back(side ? -0.3f : 0.5f, side ? 0.02f : 0.0f, 0.0f);
+        }
+  sys.AddDynamic(p, v);
+  const Eigen::Vector3d p0 = sys.Stats().momentum;
+  const int64_t rebuilds = sys.neighbour_rebuilds();
+  for (int s = 0; s < 20; ++s) {
+    sys.Step();
+    ASSERT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
+  }
+  EXPECT_GT(sys.neighbour_rebuilds() - rebuilds, 10);
+  // They met: the clusters' mean x velocities are no longer the ones they came in with.
+  double mean0 = 0;
+  for (int n = 0; n < sys.num_dynamic(); ++n)
+    if (sys.ids()[n] < 64) mean0 += sys.velocity(n).x() / 64;
+  EXPECT_LT(mean0, 0.3);
+}
+
 TEST(Particles, SpawnFillsABoxAndRejectsTooMany) {
   ParticleOptions o;
   o.bounds_min_m = Vector3f(-0.2f, -0.2f, 0.0f);
@@ -464,7 +659,20 @@ TEST(Particles, BadOptionsAndInputsThrow) {
     o.radius_m = 0.0005f;  // 2000^3 cells over the default bounds
     o.max_speed_mps = 0.04f;
   });
+  bad([](ParticleOptions& o) {
+    o = ParticleOptions::Soft();
+    o.iterations = 0;
+  });
+  bad([](ParticleOptions& o) {
+    o = ParticleOptions::Soft();
+    o.substeps = 1;  // 0.9 m/s * 33 ms = 3 cm per sub-step: more than a diameter
+  });
+  bad([](ParticleOptions& o) {
+    o = ParticleOptions::Soft();
+    o.solver = static_cast<ContactSolver>(7);
+  });
   EXPECT_NO_THROW(ParticleOptions().Check());
+  EXPECT_NO_THROW(ParticleOptions::Soft().Check());
 
   ParticleOptions o = FreeSpace();
   o.max_dynamic = 2;
@@ -576,14 +784,14 @@ TEST(StaticParticles, BadInputsThrow) {
   EXPECT_THROW(ExtractStaticParticles(fusion::TsdfVolume(), 0.025f, StaticExtractOptions(), sp), Error);
 }
 
-TEST(StaticParticles, ParticleRestsOnAFusedSurface) {
+TEST_P(BySolver, ParticleRestsOnAFusedSurface) {
   // End to end: the static particles of a fused plane (1 cm voxels, as fine as the 1 cm spheres
   // need) hold a dynamic particle dropped towards them (gravity +z here: the plane faces the
   // camera at the origin).
   PlaneVolume pv(128, 0.01f, 1.203f);
   StaticParticles sp;
   ExtractStaticParticles(pv.volume, pv.truncation, StaticExtractOptions(), sp);
-  ParticleOptions o;
+  ParticleOptions o = Defaults(GetParam());
   o.gravity_mps2 = Vector3f(0, 0, 9.81f);
   o.bounds_min_m = pv.volume.origin();
   o.bounds_max_m = pv.volume.origin() + pv.volume.extent();
@@ -594,7 +802,8 @@ TEST(StaticParticles, ParticleRestsOnAFusedSurface) {
   // The shell voxels nearest the plane are at z = 1.205: the particle rests on them, about a
   // diameter before them (less where it sits in a hollow between four), and does not pass.
   const float r = o.radius_m;
-  EXPECT_LT(sys.position(0).z(), 1.205f - 1.8f * r);
+  const float sink = o.gravity_mps2.norm() / o.spring;  // 4 mm for the soft solver's spring
+  EXPECT_LT(sys.position(0).z(), 1.205f - std::min(1.8f * r, 2 * r - sink));
   EXPECT_GT(sys.position(0).z(), 1.205f - 2.05f * r);
   EXPECT_LT(sys.velocity(0).norm(), 0.01f);
 }
