@@ -42,6 +42,8 @@ void AddRetroDepthCommand(CLI::App& app) {
   eval->add_flag("!--no-sgbm", args->options.sgbm, "Skip the StereoSGBM baseline");
   eval->add_flag("!--no-tasks", args->options.user_tasks,
                  "Skip the Fig. 3.12 / 3.13 user tasks (target acquisition, touch bounds)");
+  eval->add_flag("!--no-hands", args->options.hand_states,
+                 "Skip the hand state / handedness / fingertip scoring");
   eval->add_option("--forest", args->options.hands.forest_path,
                    "Hand classifier from `retrodepth train` (default: train at eval time)");
   eval->add_option("--poses", args->options.hands.poses_path,

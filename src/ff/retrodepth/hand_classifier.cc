@@ -6,6 +6,8 @@
 #include <limits>
 #include <random>
 
+#include <Eigen/Eigenvalues>
+
 #include "ff/contour/contour.h"
 #include "ff/contour/postprocess.h"
 #include "ff/core/error.h"
@@ -30,6 +32,8 @@ void HandPlacementOptions::Check() const {
            "HandPlacementOptions: yaw_jitter_rad must be in [0, 0.8) rad");
   FF_CHECK(angle_jitter_rad >= 0 && angle_jitter_rad < 0.5,
            "HandPlacementOptions: angle_jitter_rad must be in [0, 0.5) rad");
+  FF_CHECK(std::isfinite(wrist_south_m) && wrist_south_m >= 0 && wrist_south_m <= 0.15,
+           "HandPlacementOptions: wrist_south_m must be in [0, 0.15] m");
 }
 
 sim::HandPose PlaceHandOverSheet(const std::string& name, const HandPlacementOptions& placement,
@@ -41,7 +45,7 @@ sim::HandPose PlaceHandOverSheet(const std::string& name, const HandPlacementOpt
   const Eigen::Vector2d c = sim::LargeSheetCenter();
   const double distance = placement.hand_distance_m + placement.distance_jitter_m * u(rng);
   const Eigen::Vector3d wrist(c.x() + placement.offset_jitter_m * u(rng),
-                              c.y() - 0.075 + placement.offset_jitter_m * u(rng),
+                              c.y() - placement.wrist_south_m + placement.offset_jitter_m * u(rng),
                               scene.table_height_m + placement.rig_height_m - distance);
   const Eigen::Quaterniond yaw(
       Eigen::AngleAxisd(placement.yaw_jitter_rad * u(rng), Eigen::Vector3d::UnitZ()));
@@ -60,7 +64,7 @@ sim::HandPose PlaceHandOverSheet(const std::string& name, const HandPlacementOpt
 std::vector<Eigen::Vector3f> ProjectHandContour(const sim::SceneTracer& tracer,
                                                 const sim::HandSurface& hand, const Intrinsics& K,
                                                 const Rigid3d& world_from_camera,
-                                                double sheet_margin_m) {
+                                                double sheet_margin_m, bool pipeline_gaps) {
   const uint16_t hand_id = hand.object_id;
   K.Check();
   FF_CHECK(sheet_margin_m >= 0 && sheet_margin_m < 0.1,
@@ -156,10 +160,22 @@ std::vector<Eigen::Vector3f> ProjectHandContour(const sim::SceneTracer& tracer,
   }
   std::vector<Eigen::Vector3f> out;
   if (best == nullptr) return out;
-  // The pipeline smooths its contour depths along the contour (3.3.4 rule 3); so do we.
   std::vector<float> z(best->size());
-  for (int i = 0; i < best->size(); ++i) z[i] = depth(best->pixels[i].x(), best->pixels[i].y());
-  contour::SmoothAlongContour(contour::PostProcessOptions{}.smooth_window, z);
+  if (pipeline_gaps) {
+    // As the pipeline: only points that cross their scanline get a depth (the contour stereo
+    // matches crossings), then the post-processing of 3.3.4 (rule 1 invalidates where the contour
+    // runs along the scanline, e.g. across a fingertip pointing up or down the image; the
+    // gaps are filled from the neighbours).
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (int i = 0; i < best->size(); ++i) {
+      z[i] = best->crossing[i] ? depth(best->pixels[i].x(), best->pixels[i].y()) : nan;
+    }
+    contour::PostProcessContourDepth(*best, contour::PostProcessOptions{}, z);
+  } else {
+    // The pipeline smooths its contour depths along the contour (3.3.4 rule 3); so do we.
+    for (int i = 0; i < best->size(); ++i) z[i] = depth(best->pixels[i].x(), best->pixels[i].y());
+    contour::SmoothAlongContour(contour::PostProcessOptions{}.smooth_window, z);
+  }
   out.reserve(best->size());
   for (int i = 0; i < best->size(); ++i) {
     out.push_back(K.unproject(best->points[i].x(), best->points[i].y(), z[i]));
@@ -201,7 +217,8 @@ std::vector<HandContourExample> GenerateHandContours(const HandDataOptions& opti
         const sim::HandSurface surface = sim::BuildHandSurface(shape, joints);
         tracer.SetHand(&surface);
         HandContourExample ex;
-        ex.points = ProjectHandContour(tracer, surface, K, world_from_camera);
+        ex.points = ProjectHandContour(tracer, surface, K, world_from_camera, 0.0025,
+                                       options.pipeline_gaps);
         ex.posture = p;
         ex.side = shape.side;
         const auto tips = joints.fingertips();
@@ -224,6 +241,10 @@ void HandClassifierOptions::Check() const {
   FF_CHECK(tip_stride >= 1 && tip_stride <= 100,
            "HandClassifierOptions: tip_stride must be in 1..100");
   labels.Check();
+  FF_CHECK(mirror_height_margin_m >= 0 && mirror_height_margin_m < 0.05 &&
+               mirror_side_margin_m >= 0 && mirror_side_margin_m < 0.2,
+           "HandClassifierOptions: mirror_height_margin_m must be in [0, 0.05) m and "
+           "mirror_side_margin_m in [0, 0.2) m");
   FF_CHECK(mode_window >= 1 && mode_window <= 31 && mode_window % 2 == 1,
            "HandClassifierOptions: mode_window must be odd, 1..31");
   FF_CHECK(min_run >= 1 && min_run <= 100, "HandClassifierOptions: min_run must be in 1..100");
@@ -361,6 +382,110 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
   return out;
 }
 
+HandFrameCues ComputeHandFrameCues(const forest::Signal& signal, int thumb_index) {
+  HandFrameCues cues;
+  const int n = static_cast<int>(signal.size());
+  if (n < 16 || thumb_index >= n) return cues;
+  // Palm plane: least squares, then again without the points far from the first fit.
+  std::vector<uint8_t> use(n, 1);
+  Eigen::Vector3d c = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::UnitZ();
+  Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();
+  std::vector<double> dist(n);
+  for (int pass = 0; pass < 2; ++pass) {
+    c.setZero();
+    int m = 0;
+    for (int i = 0; i < n; ++i) {
+      if (use[i]) c += signal[i].cast<double>(), ++m;
+    }
+    if (m < 8) return cues;
+    c /= m;
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < n; ++i) {
+      if (!use[i]) continue;
+      const Eigen::Vector3d d = signal[i].cast<double>() - c;
+      cov += d * d.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    axes = eig.eigenvectors();
+    normal = axes.col(0);
+    if (normal.dot(c) > 0) normal = -normal;  // toward the camera at the origin
+    for (int i = 0; i < n; ++i) dist[i] = std::abs(normal.dot(signal[i].cast<double>() - c));
+    if (pass == 0) {
+      std::vector<double> sorted = dist;
+      std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
+      const double band = std::max(0.004, 2 * sorted[n / 2]);
+      for (int i = 0; i < n; ++i) use[i] = dist[i] <= band;
+    }
+  }
+  // x' along the principal in-plane axis, toward the image's top (camera -y); y' = z' x x'.
+  Eigen::Vector3d x = axes.col(2) - normal * normal.dot(axes.col(2));
+  if (!(x.norm() > 1e-9)) return cues;
+  x.normalize();
+  if (x.y() > 0) x = -x;
+  const Eigen::Vector3d y = normal.cross(x);
+  double m2 = 0, m3 = 0, far = -1;
+  int thumb = thumb_index;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = signal[i].cast<double>() - c;
+    const double h = normal.dot(d);
+    m2 += h * h, m3 += h * h * h;
+    // The open hand's thumb spreads farthest from its axis (50 deg out; the little finger 11).
+    const double lateral = std::abs(y.dot(d));
+    if (thumb_index < 0 && lateral > far) far = lateral, thumb = i;
+  }
+  m2 /= n, m3 /= n;
+  if (!(m2 > 0) || thumb < 0) return cues;
+  cues.palmar_skew = m3 / std::pow(m2, 1.5);
+  cues.thumb = thumb;
+  const Eigen::Vector3d t = signal[thumb].cast<double>() - c;
+  cues.thumb_height = normal.dot(t);
+  cues.thumb_side = y.dot(t);
+  cues.valid = std::isfinite(cues.palmar_skew) && std::isfinite(cues.thumb_side);
+  return cues;
+}
+
+int MirrorPairResolver::Resolve(const HandFrameCues& c) const {
+  if (!enabled || !c.valid) return -1;
+  // Undecided when the thumb is too close to either threshold (e.g. a finger taken for it).
+  if (std::abs(c.thumb_height - height_threshold) < height_margin_m ||
+      std::abs(c.thumb_side - side_threshold) < side_margin_m) {
+    return -1;
+  }
+  return state[2 * (c.thumb_height > height_threshold) + (c.thumb_side > side_threshold)];
+}
+
+nlohmann::json MirrorPairResolver::ToJson() const {
+  return {{"enabled", enabled},
+          {"posture_a", posture_a},
+          {"posture_b", posture_b},
+          {"height_threshold", height_threshold},
+          {"height_margin_m", height_margin_m},
+          {"side_margin_m", side_margin_m},
+          {"side_threshold", side_threshold},
+          {"state", state},
+          {"train_accuracy", train_accuracy},
+          {"train_contours", train_contours}};
+}
+
+namespace {
+
+// The threshold on `v` between the binary classes `y`: halfway between the two classes'
+// medians (robust to the few contours whose cue went wrong; a threshold that merely maximised
+// the training accuracy would sit at the edge of one class).
+double StumpThreshold(const std::vector<double>& v, const std::vector<int>& y) {
+  std::vector<double> cls[2];
+  for (size_t i = 0; i < v.size(); ++i) cls[y[i] != 0].push_back(v[i]);
+  double median[2] = {0, 0};
+  for (int c = 0; c < 2; ++c) {
+    if (cls[c].empty()) return 0;
+    std::nth_element(cls[c].begin(), cls[c].begin() + cls[c].size() / 2, cls[c].end());
+    median[c] = cls[c][cls[c].size() / 2];
+  }
+  return 0.5 * (median[0] + median[1]);
+}
+
+}  // namespace
+
 forest::Signal HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m) {
   std::vector<Eigen::Vector3f> valid;
   valid.reserve(contour.size());
@@ -412,9 +537,88 @@ void HandClassifier::Train(const std::vector<HandContourExample>& examples,
   mode_window_ = options.mode_window;
   min_run_ = options.min_run;
   curvature_offset_ = options.curvature_offset;
+  // The mirror pair's second stage: cues of the pair's training contours -> stumps -> the state
+  // of each outcome.
+  resolver_ = MirrorPairResolver{};
+  const auto a = std::find(postures.begin(), postures.end(), options.mirror_a);
+  const auto b = std::find(postures.begin(), postures.end(), options.mirror_b);
+  if (a == postures.end() || b == postures.end() || a == b) return;
+  MirrorPairResolver r;
+  r.posture_a = static_cast<int>(a - postures.begin());
+  r.posture_b = static_cast<int>(b - postures.begin());
+  r.height_margin_m = options.mirror_height_margin_m;
+  r.side_margin_m = options.mirror_side_margin_m;
+  std::vector<HandFrameCues> cues;
+  std::vector<int> truth;
+  for (const HandContourExample& ex : examples) {
+    if (ex.posture != r.posture_a && ex.posture != r.posture_b) continue;
+    const HandFrameCues c = ComputeHandFrameCues(HandSignal(ex.points, step_m_));
+    if (!c.valid) continue;
+    cues.push_back(c);
+    truth.push_back(StateIndex(ex.posture, ex.side));
+  }
+  if (cues.size() < 8) return;
+  const int m = static_cast<int>(cues.size());
+  std::vector<double> height(m), side(m);
+  std::vector<int> facing(m), chirality(m);
+  for (int i = 0; i < m; ++i) {
+    height[i] = cues[i].thumb_height;
+    side[i] = cues[i].thumb_side;
+    const bool is_b = truth[i] / 2 == r.posture_b, right = truth[i] % 2 == 1;
+    facing[i] = is_b;
+    chirality[i] = is_b != right;  // the outline: mirrored by either the side or the facing
+  }
+  r.height_threshold = StumpThreshold(height, facing);
+  r.side_threshold = StumpThreshold(side, chirality);
+  std::array<std::array<int, 4>, 4> count{};  // [outcome][which of the pair's four states]
+  const int states[4] = {2 * r.posture_a, 2 * r.posture_a + 1, 2 * r.posture_b,
+                         2 * r.posture_b + 1};
+  auto slot = [&](int state) {
+    return static_cast<int>(std::find(states, states + 4, state) - states);
+  };
+  auto outcome = [&](const HandFrameCues& c) {
+    return 2 * (c.thumb_height > r.height_threshold) + (c.thumb_side > r.side_threshold);
+  };
+  for (int i = 0; i < m; ++i) ++count[outcome(cues[i])][slot(truth[i])];
+  for (int o = 0; o < 4; ++o) {
+    const int k = static_cast<int>(std::max_element(count[o].begin(), count[o].end()) -
+                                   count[o].begin());
+    r.state[o] = count[o][k] > 0 ? states[k] : -1;
+  }
+  int ok = 0;
+  for (int i = 0; i < m; ++i) ok += r.state[outcome(cues[i])] == truth[i];
+  r.train_contours = m;
+  r.train_accuracy = static_cast<double>(ok) / m;
+  // Four distinct states, one per outcome, or the cues do not decide the pair.
+  std::array<int, 4> sorted = r.state;
+  std::sort(sorted.begin(), sorted.end());
+  r.enabled = sorted[0] >= 0 && std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end();
+  resolver_ = r;
 }
 
 HandClassification HandClassifier::Classify(const std::vector<Eigen::Vector3f>& contour) const {
+  HandClassification out = ClassifyForest(contour);
+  if (out.state < 0 || !resolver_.enabled) return out;
+  // The pair's four states together against each other posture's two.
+  const std::vector<float>& d = out.state_distribution;
+  const int a = resolver_.posture_a, b = resolver_.posture_b;
+  const float pair = d[2 * a] + d[2 * a + 1] + d[2 * b] + d[2 * b + 1];
+  for (int p = 0; p < static_cast<int>(postures_.size()); ++p) {
+    if (p != a && p != b && d[2 * p] + d[2 * p + 1] >= pair) return out;
+  }
+  out.cues = ComputeHandFrameCues(HandSignal(contour, step_m_));
+  const int state = resolver_.Resolve(out.cues);
+  if (state < 0) return out;
+  out.resolved = true;
+  out.state = state;
+  out.posture = postures_[state / 2];
+  out.side = state % 2 == 1 ? sim::Handedness::kRight : sim::Handedness::kLeft;
+  out.state_probability = out.state_distribution[state];
+  return out;
+}
+
+HandClassification HandClassifier::ClassifyForest(
+    const std::vector<Eigen::Vector3f>& contour) const {
   FF_CHECK(trained(), "HandClassifier::Classify: the classifier is not trained");
   HandClassification out;
   const forest::Signal s = HandSignal(contour, step_m_);
@@ -468,8 +672,9 @@ std::vector<std::string> HandClassifier::states() const {
 }
 
 nlohmann::json HandClassifier::ToJson() const {
-  return {{"format", "ff_hand_classifier_v2"},
+  return {{"format", "ff_hand_classifier_v3"},
           {"postures", postures_},
+          {"mirror_pair", resolver_.ToJson()},
           {"step_m", step_m_},
           {"fingertips",
            {{"tip_max_distance_m", labels_.tip_max_distance_m},
@@ -483,8 +688,23 @@ nlohmann::json HandClassifier::ToJson() const {
 HandClassifier HandClassifier::FromJson(const nlohmann::json& j, const std::string& context) {
   HandClassifier c;
   try {
-    FF_CHECK(j.is_object() && j.value("format", "") == "ff_hand_classifier_v2", context,
-             ": not a hand classifier file (format ff_hand_classifier_v2)");
+    const std::string format = j.is_object() ? j.value("format", "") : "";
+    FF_CHECK(format == "ff_hand_classifier_v3" || format == "ff_hand_classifier_v2", context,
+             ": not a hand classifier file (format ff_hand_classifier_v3 or _v2)");
+    if (format == "ff_hand_classifier_v3") {  // v2 files have no mirror-pair stage
+      const nlohmann::json& m = j.at("mirror_pair");
+      MirrorPairResolver& r = c.resolver_;
+      r.enabled = m.at("enabled").get<bool>();
+      r.posture_a = m.at("posture_a").get<int>();
+      r.posture_b = m.at("posture_b").get<int>();
+      r.height_threshold = m.at("height_threshold").get<double>();
+      r.height_margin_m = m.at("height_margin_m").get<double>();
+      r.side_margin_m = m.at("side_margin_m").get<double>();
+      r.side_threshold = m.at("side_threshold").get<double>();
+      r.state = m.at("state").get<std::array<int, 4>>();
+      r.train_accuracy = m.at("train_accuracy").get<double>();
+      r.train_contours = m.at("train_contours").get<int>();
+    }
     c.postures_ = j.at("postures").get<std::vector<std::string>>();
     c.step_m_ = j.at("step_m").get<float>();
     const nlohmann::json& t = j.at("fingertips");
@@ -518,6 +738,19 @@ HandClassifier HandClassifier::FromJson(const nlohmann::json& j, const std::stri
   FF_CHECK(c.forest_.num_b() == kNumFingertipLabels, context, ": the forest has ",
            c.forest_.num_b(), " fingertip labels, expected ",
            static_cast<int>(kNumFingertipLabels));
+  if (c.resolver_.enabled) {
+    const MirrorPairResolver& r = c.resolver_;
+    const int P = static_cast<int>(c.postures_.size());
+    FF_CHECK(r.posture_a >= 0 && r.posture_a < P && r.posture_b >= 0 && r.posture_b < P &&
+                 r.posture_a != r.posture_b && std::isfinite(r.height_threshold) &&
+                 r.height_margin_m >= 0 && r.side_margin_m >= 0 &&
+                 std::isfinite(r.side_threshold),
+             context, ": bad mirror_pair postures or thresholds");
+    for (int st : r.state) {
+      FF_CHECK(st / 2 == r.posture_a || st / 2 == r.posture_b, context,
+               ": mirror_pair state ", st, " is not one of the pair's");
+    }
+  }
   return c;
 }
 
@@ -583,6 +816,13 @@ nlohmann::json ToJson(const HandEvalResult& r) {
           {"classified", r.classified},
           {"hand_state_accuracy", r.hand_state_accuracy},
           {"handedness_accuracy", r.handedness_accuracy},
+          {"handedness_confusion", r.side_confusion},
+          {"forest_only",
+           {{"hand_state_accuracy", r.forest_state_accuracy},
+            {"handedness_accuracy", r.forest_handedness_accuracy},
+            {"confusion", r.forest_confusion}}},
+          {"resolved_by_3d_cues", r.resolved},
+          {"mirror_pair", r.mirror_pair},
           {"generate_s", r.generate_s},
           {"train_s", r.train_s},
           {"classify_ms", r.classify_ms},
@@ -662,6 +902,10 @@ HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
   result.states = classifier.states();
   const int S = static_cast<int>(result.states.size());
   result.confusion.assign(S, std::vector<int>(S, 0));
+  result.forest_confusion.assign(S, std::vector<int>(S, 0));
+  result.side_confusion.assign(2, std::vector<int>(2, 0));
+  nlohmann::json pair_trials = nlohmann::json::array();
+  int forest_state_ok = 0, forest_side_ok = 0;
   result.tip_confusion.assign(kNumFingertipLabels, std::vector<int>(kNumFingertipLabels, 0));
 
   // Test hands: unseen poses (another seed) or the pose file's.
@@ -725,6 +969,27 @@ HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
     ++result.confusion[truth][h.state];
     state_ok += h.state == truth;
     side_ok += h.side == test.shape.side;
+    ++result.side_confusion[truth % 2][h.state % 2];
+    const int forest_state = static_cast<int>(
+        std::max_element(h.state_distribution.begin(), h.state_distribution.end()) -
+        h.state_distribution.begin());
+    ++result.forest_confusion[truth][forest_state];
+    forest_state_ok += forest_state == truth;
+    double right = 0;
+    for (int k = 1; k < S; k += 2) right += h.state_distribution[k];
+    forest_side_ok += (right > 0.5) == (truth % 2 == 1);
+    result.resolved += h.resolved;
+    if (h.cues.valid || forest_state != truth || h.state != truth) {
+      nlohmann::json t = {{"trial", index}, {"truth", truth}, {"forest", forest_state},
+                          {"state", h.state}, {"resolved", h.resolved}};
+      if (h.cues.valid) {
+        t["palmar_skew"] = h.cues.palmar_skew;
+        t["thumb_side_mm"] = 1000 * h.cues.thumb_side;
+        t["thumb_height_mm"] = 1000 * h.cues.thumb_height;
+      }
+      if (forest_state != truth || h.state != truth) t["distribution"] = h.state_distribution;
+      pair_trials.push_back(t);
+    }
     // Fingertips: the same resampled contour as Classify's, labelled from the skeleton.
     std::array<Eigen::Vector3f, sim::kNumFingers> tips;
     const auto tips_world = joints.fingertips();
@@ -754,6 +1019,9 @@ HandEvalResult EvaluateHandStates(const HandEvalOptions& options,
     }
   }
   tracer.SetHand(nullptr);
+  result.forest_state_accuracy = static_cast<double>(forest_state_ok) / result.trials;
+  result.forest_handedness_accuracy = static_cast<double>(forest_side_ok) / result.trials;
+  result.mirror_pair = {{"resolver", classifier.resolver().ToJson()}, {"trials", pair_trials}};
   result.hand_state_accuracy = static_cast<double>(state_ok) / result.trials;
   result.handedness_accuracy = static_cast<double>(side_ok) / result.trials;
   result.classify_ms = result.classified ? 1000.0 * classify_s / result.classified : 0;

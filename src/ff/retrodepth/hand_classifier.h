@@ -7,7 +7,9 @@
 // pinching, open hand looking down, open hand looking up); handedness is the side whose states
 // carry the larger pooled probability. Fingertips: the per-point fingertip labels are
 // mode-filtered along the contour, grouped into runs, and the point of largest curvature of a
-// finger's run is that finger's tip.
+// finger's run is that finger's tip. The open hand looking down / up (a mirror pair: a left
+// hand looking up has a right hand looking down's outline) gets a second stage over 3D cues in
+// a hand-aligned frame (HandFrameCues, MirrorPairResolver).
 //
 // Training data (trained at run time with a fixed seed): the simulated hand (ff::sim hand.h) in
 // the named postures with uniform joint-angle jitter, left and right, placed over the large
@@ -15,7 +17,8 @@
 // yaw and height). Instead of rendering the IR stereo pair, each pose's silhouette is projected
 // into one pinhole camera of the rig (one ray per pixel centre), clipped to the large sheet as
 // the foreground pass clips it to the widget's hull, traced with ff::contour::TraceContours (so
-// the point order is the pipeline's) and lifted to 3D with the hit depth of each boundary pixel.
+// the point order is the pipeline's) and lifted to 3D with the hit depth of each boundary pixel
+// (as the pipeline gives depths: HandDataOptions::pipeline_gaps).
 // Contours are resampled to a fixed arc-length step (ff::forest::ResampleClosed) so offsets are
 // scale invariant. Fingertip ground truth comes from the simulated skeleton: the resampled
 // contour point nearest a fingertip (if within `tip_max_distance_m`: the tip is on the
@@ -52,12 +55,17 @@ struct HandPlacementOptions {
   double offset_jitter_m = 0.02;   // uniform +- wrist offset in x and y over the sheet
   double yaw_jitter_rad = 0.25;    // uniform +- rotation about the vertical
   double angle_jitter_rad = 0.1;   // uniform +- per joint angle (clamped to the limits)
+  // The wrist this far south of the sheet centre (toward the user), m: the fingers must end
+  // inside the sheet in the images (at 40 cm from the cameras the hand's image is 1.37x its
+  // size at the sheet), or the hand cuts the sheet's bright region in two -- two widget hulls,
+  // the hand traced in two pieces.
+  double wrist_south_m = 0.095;
   void Check() const;
 };
 
 /// Pose number `index` of posture `name` drawn with `seed`: fingers along world +y over the large
-/// sheet, palm up for open_up, palm down otherwise (the wrist south of the sheet centre so the
-/// silhouette stays on the sheet in both views).
+/// sheet, palm up for open_up, palm down otherwise (the wrist `wrist_south_m` south of the sheet
+/// centre so the fingers stay on the sheet in both views).
 sim::HandPose PlaceHandOverSheet(const std::string& name, const HandPlacementOptions& placement,
                                  uint64_t seed, int index);
 
@@ -67,10 +75,15 @@ sim::HandPose PlaceHandOverSheet(const std::string& name, const HandPlacementOpt
 /// (sub-pixel along the scanline) lifted to 3D with the depth of the hand at each boundary
 /// pixel, smoothed along the contour as the pipeline smooths its depths, camera frame.
 /// `tracer` must hold `hand` (SceneTracer::SetHand). Empty when the hand is not seen.
+/// `pipeline_gaps`: as the pipeline gives depths, only points that cross their scanline keep
+/// their hit depth and the depths are post-processed as RetroDepth's (3.3.4: rule 1 invalidates
+/// where the contour runs along the scanline, the gaps are filled from the neighbours), so a
+/// fingertip that points up or down the image has the filled depth the pipeline gives it.
 std::vector<Eigen::Vector3f> ProjectHandContour(const sim::SceneTracer& tracer,
                                                 const sim::HandSurface& hand, const Intrinsics& K,
                                                 const Rigid3d& world_from_camera,
-                                                double sheet_margin_m = 0.0025);
+                                                double sheet_margin_m = 0.0025,
+                                                bool pipeline_gaps = false);
 
 /// Fingertip labels per contour point (Table 3.1's classes): the fingers (sim::Finger order)
 /// and reject (not a fingertip).
@@ -136,11 +149,60 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
                                         const std::vector<float>& probability, int mode_window,
                                         int min_run, int curvature_offset);
 
+/// 3D cues of a hand contour in a hand-aligned frame, for the open hand looking down / up: a
+/// left hand looking up and a right hand looking down have the same 2D outline (mirror images
+/// of the other pair), and the depth along the contour tells them apart. The frame: z' the
+/// normal of the palm plane (least squares through the contour, refitted without the points
+/// farther than max(4 mm, 2 x their median distance) from the first fit) toward the camera; x'
+/// the points' principal axis in that plane, toward the top of the image (the user reaches in
+/// from the image's bottom edge); y' = z' x x'; origin the centroid of the refit's points.
+struct HandFrameCues {
+  bool valid = false;
+  // Skewness of the points' heights (z') over the palm plane: the parts off the plane -- the
+  // thumb, which stands out toward the palm, and fingers, which curl toward it -- lie on the
+  // palm's side, so the sign says which way the palm faces (> 0: toward the camera).
+  double palmar_skew = 0;
+  int thumb = -1;           // index of the thumb's tip: `thumb_index`, or the point farthest
+                            // from the axis (|y'|): an open hand's thumb spreads farthest out
+  double thumb_height = 0;  // its z', m
+  double thumb_side = 0;    // its y', m (the outline's handedness)
+};
+
+/// The cues of the resampled contour `signal` (camera frame: camera at the origin, y down the
+/// image). `thumb_index` is the thumb's tip on it, -1 to take the point farthest from the hand's
+/// axis (what HandClassifier does: the forest's fingertip labels are conditioned on the state it
+/// found, the geometry is not). Invalid for fewer than 16 points.
+HandFrameCues ComputeHandFrameCues(const forest::Signal& signal, int thumb_index = -1);
+
+/// The second stage for a mirror pair of postures (default open_down / open_up), learned in
+/// HandClassifier::Train from the training contours of the pair: two decision stumps (each
+/// threshold halfway between the two classes' medians) -- on
+/// thumb_height (which way the palm faces: the thumb stands out toward the palm) and on
+/// thumb_side (which side of the hand's axis the thumb is on, in the image) -- and the state
+/// each of their four outcomes gave most often. A contour whose pooled forest distribution gives
+/// the pair's four states together more mass than any other posture's two gets the stumps' state
+/// instead (handedness follows from it), unless a cue lies within its margin of the threshold.
+struct MirrorPairResolver {
+  bool enabled = false;
+  int posture_a = -1, posture_b = -1;  // indices into the postures
+  double height_threshold = 0, side_threshold = 0;  // on thumb_height / thumb_side, m
+  // Cues closer than this to a threshold leave the forest's decision, m.
+  double height_margin_m = 0.003, side_margin_m = 0.03;
+  // [2 * (thumb_height > height_threshold) + (thumb_side > side_threshold)] -> state index.
+  std::array<int, 4> state{{-1, -1, -1, -1}};
+  double train_accuracy = 0;                   // on the training contours of the pair
+  int train_contours = 0;
+  /// The state of cues `c`, -1 when not enabled or the cues are invalid.
+  int Resolve(const HandFrameCues& c) const;
+  nlohmann::json ToJson() const;
+};
+
 struct HandDataOptions {
   std::vector<std::string> postures = {"pointing", "pinching", "open_down", "open_up"};
   int poses_per_state = 80;  // contours per (posture, side)
   HandPlacementOptions placement{0.55, 0.40, 0.02};
   uint64_t seed = 101;
+  bool pipeline_gaps = true;  // ProjectHandContour's: depths as the pipeline gives them
   void Check() const;
 };
 
@@ -158,6 +220,11 @@ struct HandClassifierOptions {
   int mode_window = 3;           // running mode filter along the contour, points (odd)
   int min_run = 2;               // shortest run of a finger label that gives a tip, points
   int curvature_offset = 3;      // +- points of the turning angle (12 mm at 4 mm steps)
+  // The mirror pair whose states the 3D cues decide (MirrorPairResolver); empty names (or
+  // postures not trained) = no second stage.
+  std::string mirror_a = "open_down", mirror_b = "open_up";
+  double mirror_height_margin_m = 0.003;  // MirrorPairResolver's margins
+  double mirror_side_margin_m = 0.03;
   // Hand-state labels down to depth m = switch_depth, fingertip labels below (3.4.1).
   forest::ForestOptions forest = [] {
     forest::ForestOptions f;
@@ -179,6 +246,8 @@ struct HandClassification {
   sim::Handedness side = sim::Handedness::kRight;
   double state_probability = 0;           // pooled probability of `state`
   double right_probability = 0;           // pooled probability of the right-hand states
+  bool resolved = false;  // the state comes from the mirror pair's 3D cues (MirrorPairResolver)
+  HandFrameCues cues;     // computed when the pair's states carry the most pooled mass
   std::vector<float> state_distribution;  // pooled over the contour, sums to 1
   int points = 0;                         // resampled contour points that were classified
   // Per resampled point, before filtering: the most probable fingertip label and its probability.
@@ -189,8 +258,9 @@ struct HandClassification {
 
 class HandClassifier {
  public:
-  /// Trains on `examples` (postures index into `postures`). Throws ff::Error on bad options,
-  /// labels or contours too short to classify.
+  /// Trains on `examples` (postures index into `postures`), then the mirror pair's second stage
+  /// (MirrorPairResolver) on the pair's examples when both postures are trained. Throws
+  /// ff::Error on bad options, labels or contours too short to classify.
   void Train(const std::vector<HandContourExample>& examples,
              const std::vector<std::string>& postures, const HandClassifierOptions& options);
   /// Classifies a closed 3D contour (points with NaN are skipped): hand state and fingertips
@@ -208,6 +278,7 @@ class HandClassifier {
   float step_m() const { return step_m_; }
   const forest::Forest& forest() const { return forest_; }
   const FingertipLabelOptions& labels() const { return labels_; }
+  const MirrorPairResolver& resolver() const { return resolver_; }
 
   nlohmann::json ToJson() const;
   static HandClassifier FromJson(const nlohmann::json& j, const std::string& context);
@@ -220,6 +291,8 @@ class HandClassifier {
   float step_m_ = 0.004f;
   FingertipLabelOptions labels_;
   int mode_window_ = 3, min_run_ = 2, curvature_offset_ = 3;
+  MirrorPairResolver resolver_;
+  HandClassification ClassifyForest(const std::vector<Eigen::Vector3f>& contour) const;
 };
 
 /// The 3D contour without NaN points, resampled every `step_m` along its arc length.
@@ -268,6 +341,13 @@ struct HandEvalResult {
   int classified = 0;                       // of them, those with a hand contour to classify
   double hand_state_accuracy = 0;           // correct (posture, side) / trials
   double handedness_accuracy = 0;           // correct side / trials
+  std::vector<std::vector<int>> side_confusion;  // [true side][predicted side], 0 = left
+  // The forest alone (its pooled mode, before the mirror pair's second stage).
+  std::vector<std::vector<int>> forest_confusion;
+  double forest_state_accuracy = 0, forest_handedness_accuracy = 0;
+  int resolved = 0;  // trials decided by the mirror pair's 3D cues
+  nlohmann::json mirror_pair;  // the classifier's MirrorPairResolver and, per trial it looked
+                               // at (or got wrong), truth / forest / final state and the cues
   double generate_s = 0, train_s = 0;       // training data and forest, wall clock
   double classify_ms = 0;                   // per contour (resampling + forest + pooling + tips)
   // Fingertips (Table 3.1): per class, contour points of that true label / of them classified

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include "ff/core/error.h"
@@ -167,6 +168,63 @@ TEST(Fingertips, LocatesTheSharpestPointOfEachFilteredRun) {
   EXPECT_THROW(LocateFingertips(s, std::vector<int>(n, 7), prob, 3, 2, 3), Error);
 }
 
+// A flat toy "open hand" 40 cm from the camera, seen from above: an ellipse (6 x 10 cm, long
+// axis up the image) in a plane tilted by `tilt` about the camera's x axis, with a thumb-like
+// lobe on the image's +x side (or -x: `mirror`) that stands `thumb_height` off the plane
+// toward the camera (> 0) or away from it, resampled every 4 mm.
+forest::Signal ToyOpenHand(bool mirror, float thumb_height, float tilt) {
+  std::vector<Eigen::Vector3f> pts;
+  const Eigen::Matrix3f R = Eigen::AngleAxisf(tilt, Eigen::Vector3f::UnitX()).toRotationMatrix();
+  const int n = 720;
+  for (int i = 0; i < n; ++i) {
+    const double a = 2 * M_PI * i / n;
+    double x = 0.03 * std::cos(a), y = 0.05 * std::sin(a), h = 0;
+    const double d = std::remainder(a - (mirror ? M_PI : 0.0), 2 * M_PI);  // toward +-x
+    if (std::abs(d) < 0.15) {  // the lobe: 4 cm further out, raised smoothly
+      const double k = 1 - std::abs(d) / 0.15;
+      x += (mirror ? -1 : 1) * 0.04 * k;
+      h = thumb_height * k;
+    }
+    // Plane z = 0.4 (camera at the origin looking along +z): toward the camera is -z.
+    const Eigen::Vector3f local(static_cast<float>(x), static_cast<float>(y),
+                                static_cast<float>(-h));
+    pts.push_back(R * local + Eigen::Vector3f(0, 0, 0.4f));
+  }
+  return HandSignal(pts, 0.004f);
+}
+
+TEST(HandClassifier, HandFrameCuesOfAToyOpenHand) {
+  for (bool mirror : {false, true}) {
+    for (float height : {0.02f, -0.02f}) {
+      const HandFrameCues flat = ComputeHandFrameCues(ToyOpenHand(mirror, height, 0));
+      for (float tilt : {0.f, 0.35f}) {
+        const forest::Signal s = ToyOpenHand(mirror, height, tilt);
+        const HandFrameCues c = ComputeHandFrameCues(s);
+        ASSERT_TRUE(c.valid);
+        // The thumb is the point farthest from the hand's axis: the lobe's tip.
+        ASSERT_GE(c.thumb, 0);
+        const Eigen::Vector3f local = Eigen::AngleAxisf(-tilt, Eigen::Vector3f::UnitX()) *
+                                      (s[c.thumb] - Eigen::Vector3f(0, 0, 0.4f));
+        EXPECT_GT(std::abs(local.x()), 0.06f);
+        // Its height over the palm plane has the lobe's sign and most of its size (the plane
+        // through the contour leans a little toward the lobe).
+        EXPECT_GT(c.thumb_height * height, 0) << mirror << " " << tilt;
+        EXPECT_GT(std::abs(c.thumb_height), 0.01) << mirror << " " << tilt;
+        // y' = z' x x' with z' toward the camera (-z) and x' up the image (-y): y' = -x.
+        EXPECT_GT(mirror ? c.thumb_side : -c.thumb_side, 0.05) << mirror << " " << tilt;
+        EXPECT_GT(c.palmar_skew * height, 0);
+        // The frame moves with the hand: a tilted hand gives the same cues.
+        EXPECT_NEAR(c.thumb_height, flat.thumb_height, 0.001) << mirror << " " << tilt;
+        EXPECT_NEAR(c.thumb_side, flat.thumb_side, 0.001) << mirror << " " << tilt;
+      }
+    }
+  }
+  // A given thumb index is used as is; too short a contour gives no cues.
+  const forest::Signal s = ToyOpenHand(false, 0.02f, 0);
+  EXPECT_EQ(ComputeHandFrameCues(s, 3).thumb, 3);
+  EXPECT_FALSE(ComputeHandFrameCues(forest::Signal(s.begin(), s.begin() + 10)).valid);
+}
+
 TEST(HandClassifier, ProjectedContourIsTheHandSilhouette) {
   HandDataOptions data;
   data.postures = {"open_down"};
@@ -226,6 +284,13 @@ TEST(HandClassifier, ClassifiesUnseenProjectedPoses) {
     EXPECT_EQ(h.side == sim::Handedness::kRight, h.state % 2 == 1);
   }
   EXPECT_GE(state_ok, static_cast<int>(0.9 * test_ex.size())) << state_ok << "/" << test_ex.size();
+  // The open hands' second stage was learned: four outcomes, four states.
+  const MirrorPairResolver& pair = c.resolver();
+  EXPECT_TRUE(pair.enabled);
+  EXPECT_EQ(pair.posture_a, 2);  // open_down
+  EXPECT_EQ(pair.posture_b, 3);  // open_up
+  EXPECT_EQ(pair.train_contours, 4 * 12);
+  EXPECT_GE(pair.train_accuracy, 0.9);
   EXPECT_GE(side_ok, static_cast<int>(0.95 * test_ex.size())) << side_ok << "/" << test_ex.size();
 
   // Fingertips of the unseen open hands (all five tips on the silhouette): per point labels
@@ -274,6 +339,15 @@ TEST(HandClassifier, ClassifiesUnseenProjectedPoses) {
       EXPECT_EQ(a.fingertips[k].index, b.fingertips[k].index);
     }
   }
+
+  // A v2 file (no mirror-pair stage) still loads, without the stage.
+  nlohmann::json v2 = c.ToJson();
+  v2["format"] = "ff_hand_classifier_v2";
+  v2.erase("mirror_pair");
+  EXPECT_FALSE(HandClassifier::FromJson(v2, "v2").resolver().enabled);
+  nlohmann::json bad = c.ToJson();
+  bad["mirror_pair"]["state"] = {0, 1, 2, 3};  // pointing is not one of the pair's
+  EXPECT_THROW(HandClassifier::FromJson(bad, "bad"), Error);
 
   // File round trip: the same pooled distributions.
   const std::string path = ff::testing::ScratchDir("hand_classifier") + "/hands.json";

@@ -141,6 +141,7 @@ Contour3D LiftContour(const contour::Contour& c, ImageView<const float> depth,
     }
   }
   out.points.assign(n, Eigen::Vector3f::Constant(nan));
+  out.raw_depth_m = out.depth_m;
   if (out.matched == 0) return out;
   contour::SmoothAlongContour(options.smooth_window, out.depth_m);
   contour::FillGaps(out.depth_m);

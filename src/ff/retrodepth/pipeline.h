@@ -36,6 +36,9 @@ struct RetroDepthOptions {
 struct Contour3D {
   contour::Contour contour;
   std::vector<float> depth_m;
+  // Each point's own depth before the smoothing along the contour and the gap filling (RetroDepth:
+  // after the invalidation rules 1-2 of 3.3.4; KinectLight: its per-point depth), NaN = none.
+  std::vector<float> raw_depth_m;
   std::vector<Eigen::Vector3f> points;  // rectified left camera frame; NaN where depth is NaN
   int matched = 0;                      // points matched by the stereo before post-processing
   bool valid() const { return matched > 0; }

@@ -102,6 +102,7 @@ void Panel(const UserTaskResult& r, bool touch, int a, int b, int x0, Image<Rgb8
 }  // namespace
 
 void UserTaskOptions::Check() const {
+  refine.Check();
   FF_CHECK(std::isfinite(rig_height_m) && rig_height_m >= 0.6 && rig_height_m <= 2.0,
            "UserTaskOptions: rig_height_m must be in [0.6, 2] m");
   FF_CHECK(std::isfinite(cube_size_m) && cube_size_m >= 0.03 && cube_size_m <= 0.4,
@@ -178,7 +179,8 @@ int PointingFingertip(const Contour3D& hand, const std::vector<int>& candidates,
 }
 
 bool FindPointingFingertip(const std::vector<Contour3D>& contours, const FingertipOptions& options,
-                           int arm_band_px, Eigen::Vector3f& tip, Eigen::Vector2f* pixel) {
+                           int arm_band_px, Eigen::Vector3f& tip, Eigen::Vector2f* pixel,
+                           const FingertipRefineOptions* refine) {
   const Contour3D* hand = nullptr;
   for (const Contour3D& c : contours) {
     if (c.valid() && !c.contour.hole && (!hand || c.contour.size() > hand->contour.size())) {
@@ -189,6 +191,7 @@ bool FindPointingFingertip(const std::vector<Contour3D>& contours, const Fingert
   const int i = PointingFingertip(*hand, FingertipCandidates(*hand, options), arm_band_px);
   if (i < 0 || !hand->points[i].allFinite()) return false;
   tip = hand->points[i];
+  if (refine) RefineFingertip(*hand, i, *refine, tip);
   if (pixel) *pixel = hand->contour.points[i];
   return true;
 }
@@ -350,7 +353,8 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
     rectifier.Rectify(1, raw.right, rr);
     retro.Process(rl, rr, frame);
     Eigen::Vector3f tip;
-    if (FindPointingFingertip(frame.foreground, options.fingertips, options.arm_band_px, tip)) {
+    if (FindPointingFingertip(frame.foreground, options.fingertips, options.arm_band_px, tip,
+                              nullptr, options.refine_tips[0] ? &options.refine : nullptr)) {
       seen[0].found = true;
       seen[0].tip = world_from_rect * tip.cast<double>();
       if (touch) {
@@ -371,7 +375,8 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
     // KinectLight.
     kinect.Render(tracer, world_from_left, frame_index, depth);
     kinect_light.Process(depth, kinect_contours);
-    if (FindPointingFingertip(kinect_contours, options.fingertips, options.arm_band_px, tip) &&
+    if (FindPointingFingertip(kinect_contours, options.fingertips, options.arm_band_px, tip,
+                              nullptr, options.refine_tips[1] ? &options.refine : nullptr) &&
         (!touch || kinect_plane.valid)) {
       seen[1].found = true;
       seen[1].tip = world_from_left * tip.cast<double>();
@@ -385,7 +390,13 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
   // `calibration_touches` touches at random places of the target area (own seeds), as a user
   // would calibrate a touch surface before the task.
   Seen seen[2];
-  std::vector<double> rest[2];
+  std::vector<double> rest[2], rest_x[2], rest_y[2];
+  // The touch point in the frame of the surface the system measured: x, y where the fingertip
+  // projects onto that plane (minus the target's), z its height over it.
+  auto touch_error = [&](const Seen& v, const Eigen::Vector3d& target) {
+    const Eigen::Vector3d on_plane = v.tip - v.normal * v.height;
+    return Eigen::Vector3d(on_plane.x() - target.x(), on_plane.y() - target.y(), v.height);
+  };
   std::mt19937_64 rng(options.seed * 7919 + 17);
   std::uniform_real_distribution<double> u(-0.5, 0.5);
   for (int k = 0; k < options.calibration_touches; ++k) {
@@ -394,14 +405,23 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
         sheet.y() + u(rng) * (options.touch_rows - 1) * options.touch_spacing_m, surface_z);
     observe(where, true, 2000000ull + k, seen);
     for (int s = 0; s < 2; ++s) {
-      if (seen[s].found) rest[s].push_back(seen[s].height);
+      if (!seen[s].found) continue;
+      const Eigen::Vector3d e = touch_error(seen[s], where);
+      rest[s].push_back(e.z());
+      rest_x[s].push_back(e.x());
+      rest_y[s].push_back(e.y());
     }
   }
+  auto median = [](std::vector<double>& v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
   for (int s = 0; s < 2; ++s) {
     result.contact_offset_m[s] = options.touch.contact_offset_m;
+    result.touch_xy_offset_m[s].setZero();
     if (!rest[s].empty()) {
-      std::nth_element(rest[s].begin(), rest[s].begin() + rest[s].size() / 2, rest[s].end());
-      result.contact_offset_m[s] = rest[s][rest[s].size() / 2];
+      result.contact_offset_m[s] = median(rest[s]);
+      result.touch_xy_offset_m[s] = Eigen::Vector2d(median(rest_x[s]), median(rest_y[s]));
     }
   }
 
@@ -421,21 +441,27 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
           ++stats[s].found;
           Eigen::Vector3d error = seen[s].tip - targets[target];
           if (touch) {
-            // The touch point in the frame of the surface the system measured: x, y where the
-            // fingertip projects onto that plane, z its height over the rest contact level (the
-            // target lies on the surface). A depth offset common to fingertip and surface (the
-            // calibration's depth scale) thus cancels, as it does for touch detection.
-            const double height = seen[s].height - result.contact_offset_m[s];
-            stats[s].touch_detected += height < options.touch.down_m;
-            const Eigen::Vector3d on_plane = seen[s].tip - seen[s].normal * seen[s].height;
-            error = Eigen::Vector3d(on_plane.x() - targets[target].x(),
-                                    on_plane.y() - targets[target].y(), height);
+            // In the frame of the surface the system measured (touch_error), the height over the
+            // rest contact level (the target lies on the surface): a depth offset common to
+            // fingertip and surface (the calibration's depth scale) thus cancels, as it does for
+            // touch detection. Also with the x, y offset of the calibration touches removed.
+            error = touch_error(seen[s], targets[target]);
+            error.z() -= result.contact_offset_m[s];
+            stats[s].touch_detected += error.z() < options.touch.down_m;
+            Eigen::Vector3d calibrated = error;
+            calibrated.head<2>() -= result.touch_xy_offset_m[s];
+            result.touch_xy_calibrated[s].errors.push_back(calibrated);
+            ++result.touch_xy_calibrated[s].found;
           }
           stats[s].errors.push_back(error);
         }
       }
     }
     for (int s = 0; s < 2; ++s) stats[s] = Summarise(stats[s]);
+  }
+  for (int s = 0; s < 2; ++s) {
+    result.touch_xy_calibrated[s].trials = result.touch[s].trials;
+    result.touch_xy_calibrated[s] = Summarise(result.touch_xy_calibrated[s]);
   }
   tracer.SetHand(nullptr);
   result.seconds =
@@ -449,6 +475,10 @@ nlohmann::json ToJson(const UserTaskResult& r, const UserTaskOptions& options) {
                             {"kinectlight", Xyz(r.acquisition[1].size95_m, 100)}};
   j["touch_bounds_95_cm"] = {{"retrodepth", Xyz(r.touch[0].size95_m, 100)},
                              {"kinectlight", Xyz(r.touch[1].size95_m, 100)}};
+  j["touch_bounds_95_cm_xy_calibrated"] = {
+      {"retrodepth", Xyz(r.touch_xy_calibrated[0].size95_m, 100)},
+      {"kinectlight", Xyz(r.touch_xy_calibrated[1].size95_m, 100)},
+      {"note", "each system's median x, y error of the calibration touches removed"}};
   const Eigen::Vector3d a = r.touch[0].size95_m, b = r.touch[1].size95_m;
   const Eigen::Vector3d ratio = b.cwiseQuotient(a);
   j["touch_bounds_ratio"] = {{"x", ratio.x()},
@@ -467,6 +497,19 @@ nlohmann::json ToJson(const UserTaskResult& r, const UserTaskOptions& options) {
                     {"contact_offset_mm",
                      {{"retrodepth", 1000 * r.contact_offset_m[0]},
                       {"kinectlight", 1000 * r.contact_offset_m[1]}}},
+                    {"xy_offset_mm",
+                     {{"retrodepth",
+                       {{"x", 1000 * r.touch_xy_offset_m[0].x()},
+                        {"y", 1000 * r.touch_xy_offset_m[0].y()}}},
+                      {"kinectlight",
+                       {{"x", 1000 * r.touch_xy_offset_m[1].x()},
+                        {"y", 1000 * r.touch_xy_offset_m[1].y()}}}}},
+                    {"xy_calibrated",
+                     {{"retrodepth", StatsJson(r.touch_xy_calibrated[0], false)},
+                      {"kinectlight", StatsJson(r.touch_xy_calibrated[1], false)}}},
+                    {"refined_tips",
+                     {{"retrodepth", options.refine_tips[0]},
+                      {"kinectlight", options.refine_tips[1]}}},
                     {"calibration_touches", options.calibration_touches},
                     {"trials_per_target", options.touch_trials}};
   tasks["rig_height_m"] = options.rig_height_m;

@@ -79,8 +79,13 @@ struct UserTaskOptions {
   // Touches at random places before the touch task that calibrate each system's rest contact
   // level (the fingertip's measured height over its own plane at contact; median). 0 = use
   // touch.contact_offset_m for both.
-  int calibration_touches = 6;
+  int calibration_touches = 6;  // (their median x, y errors give UserTaskResult's xy offsets)
   int arm_band_px = 12;  // PointingFingertip: contour pixels this close to the lowest are the arm
+  // The fingertip's depth from the rim of the finger's rounded end (RefineFingertip) instead of
+  // the contour point's, per system: [0] RetroDepth, [1] KinectLight. Off: on the touch task it
+  // spread RetroDepth's heights more (docs/retrodepth.md).
+  FingertipRefineOptions refine;
+  bool refine_tips[2] = {false, false};
   void Check() const;
 };
 
@@ -96,8 +101,11 @@ int PointingFingertip(const Contour3D& hand, const std::vector<int>& candidates,
 
 /// The fingertip of the largest valid contour of `contours` with the shared fingertip code
 /// (FingertipCandidates + PointingFingertip); false when none is found or its point has no depth.
+/// With `refine`, the tip's 3D position is RefineFingertip's (the contour point's when the
+/// refinement fails).
 bool FindPointingFingertip(const std::vector<Contour3D>& contours, const FingertipOptions& options,
-                           int arm_band_px, Eigen::Vector3f& tip, Eigen::Vector2f* pixel = nullptr);
+                           int arm_band_px, Eigen::Vector3f& tip, Eigen::Vector2f* pixel = nullptr,
+                           const FingertipRefineOptions* refine = nullptr);
 
 /// Plane through the finite `points`, robust to outliers (a widget's outer contour also runs along
 /// the silhouette of an arm that crosses its border): RANSAC over point triples with a 3 mm band,
@@ -127,6 +135,11 @@ struct UserTaskResult {
   SystemTaskStats acquisition[2], touch[2];
   std::vector<Eigen::Vector3d> acquisition_targets, touch_targets;  // world, m
   double contact_offset_m[2] = {0, 0};  // each system's calibrated rest contact level, m
+  // Each system's touch offset in x, y: the median x, y error of its calibration touches, m;
+  // and the touch errors with it removed (a second figure beside touch[]: a touch surface can
+  // be calibrated in x, y as well; the plain Fig. 3.13 bounds are touch[]).
+  Eigen::Vector2d touch_xy_offset_m[2] = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  SystemTaskStats touch_xy_calibrated[2];
   double seconds = 0;  // wall clock of both tasks
 };
 
@@ -134,7 +147,8 @@ struct UserTaskResult {
 UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibration& calibration,
                             const sim::IrStereoOptions& sensor, const RetroDepthOptions& pipeline);
 
-/// `target_size_95_cm` and `touch_bounds_95_cm` ({retrodepth, kinectlight}, each {x, y, z}),
+/// `target_size_95_cm`, `touch_bounds_95_cm` and `touch_bounds_95_cm_xy_calibrated`
+/// ({retrodepth, kinectlight}, each {x, y, z}),
 /// `touch_bounds_ratio` (KinectLight / RetroDepth per axis and of the box volume) and
 /// `user_tasks` (errors, found counts, options).
 nlohmann::json ToJson(const UserTaskResult& r, const UserTaskOptions& options);

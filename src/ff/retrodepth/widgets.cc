@@ -102,6 +102,50 @@ std::vector<int> FingertipCandidates(const Contour3D& hand, const FingertipOptio
   return out;
 }
 
+void FingertipRefineOptions::Check() const {
+  FF_CHECK(std::isfinite(radius_m) && radius_m > 0 && radius_m < 0.05f,
+           "FingertipRefineOptions: radius_m must be in (0, 0.05) m");
+  FF_CHECK(max_points >= 1 && max_points <= 1000,
+           "FingertipRefineOptions: max_points must be in 1..1000");
+  FF_CHECK(min_points >= 1 && min_points <= 2 * max_points + 1,
+           "FingertipRefineOptions: min_points must be in 1..2 * max_points + 1");
+}
+
+bool RefineFingertip(const Contour3D& hand, int tip, const FingertipRefineOptions& options,
+                     Eigen::Vector3f& out) {
+  options.Check();
+  const int n = static_cast<int>(hand.points.size());
+  if (tip < 0 || tip >= n || static_cast<int>(hand.raw_depth_m.size()) != n) return false;
+  const Eigen::Vector3f p_tip = hand.points[tip];
+  if (!p_tip.allFinite() || !(p_tip.z() > 0)) return false;
+  // Walk both ways along the contour while the points (moved along their rays to the tip's
+  // depth) stay within the radius; keep their own depths.
+  float depths[2 * 1000 + 1];
+  int count = 0;
+  const float r2 = options.radius_m * options.radius_m;
+  auto visit = [&](int i) {
+    const Eigen::Vector3f& p = hand.points[i];
+    if (!p.allFinite() || !(p.z() > 0)) return false;
+    if ((p * (p_tip.z() / p.z()) - p_tip).squaredNorm() > r2) return false;
+    const float z = hand.raw_depth_m[i];
+    if (std::isfinite(z) && z > 0) depths[count++] = z;
+    return true;
+  };
+  visit(tip);
+  const int reach = std::min(options.max_points, (n - 1) / 2);
+  for (int side = -1; side <= 1; side += 2) {
+    for (int k = 1; k <= reach; ++k) {
+      if (!visit(((tip + side * k) % n + n) % n)) break;
+    }
+  }
+  if (count < options.min_points) return false;
+  std::nth_element(depths, depths + count / 2, depths + count);
+  float z = depths[count / 2];
+  if (count % 2 == 0) z = 0.5f * (z + *std::max_element(depths, depths + count / 2));
+  out = p_tip * (z / p_tip.z());
+  return true;
+}
+
 void TouchOptions::Check() const {
   FF_CHECK(std::isfinite(contact_offset_m) && contact_offset_m >= 0 && contact_offset_m < 0.05f,
            "TouchOptions: contact_offset_m must be in [0, 0.05) m");

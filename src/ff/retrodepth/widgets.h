@@ -47,6 +47,28 @@ struct FingertipOptions {
 /// angle below max_angle_deg where the contour is convex (the neighbours' midpoint lies inside).
 std::vector<int> FingertipCandidates(const Contour3D& hand, const FingertipOptions& options);
 
+/// Where the fingertip's 3D position comes from (RefineFingertip).
+struct FingertipRefineOptions {
+  // Contour points within this distance of the tip (across the view, at the tip's depth) lie on
+  // the rim of the finger's rounded end, m.
+  float radius_m = 0.006f;
+  int max_points = 60;  // searched on each side of the tip along the contour, at most
+  int min_points = 2;   // of them with their own depth (raw_depth_m), at least
+  void Check() const;
+};
+
+/// The 3D position of the fingertip at contour index `tip` from the depths of the finger's
+/// rounded end. Seen from above, a finger's end is (nearly) a sphere whose silhouette rim lies at
+/// the height of its centre: the contour points within `radius_m` of the tip all lie at that
+/// depth. The pipeline's depth at the tip itself is filled in (where the contour runs along the
+/// scanline, 3.3.4 rule 1 invalidates it) and its sliding mean along the contour mixes in the
+/// finger's sides further back, which rise with the finger's pitch; the tip takes instead the
+/// median of the rim points' own depths (Contour3D::raw_depth_m, before smoothing) and keeps its
+/// 2D position (it moves along its camera ray). Returns false (out unchanged) when the tip has no
+/// 3D point or fewer than min_points rim points have their own depth.
+bool RefineFingertip(const Contour3D& hand, int tip, const FingertipRefineOptions& options,
+                     Eigen::Vector3f& out);
+
 struct TouchOptions {
   float contact_offset_m =
       0.009f;                 // silhouette tip above the surface at contact (a fingertip radius)

@@ -95,6 +95,62 @@ TEST(Widgets, FingertipAtTheTipOfAFingerShape) {
   EXPECT_THROW(FingertipCandidates(hand, o), Error);
 }
 
+TEST(Widgets, FingertipDepthFromTheRimOfTheFingersEnd) {
+  // A finger pointing up the image, pitched down (its sides rise toward the camera away from the
+  // tip), 1 m from the camera: the contour runs up its right side, around the round end (radius
+  // 8 mm) and down its left side. The rim of the end lies at the end's centre depth z_tip; the
+  // sides get 2 mm nearer per mm back. The pipeline's depths (depth_m / points) are smoothed:
+  // 5 mm too near everywhere at the end; the points' own depths (raw_depth_m) are exact, with
+  // gaps where the contour runs along the scanline.
+  const float z_tip = 1.0f, r = 0.008f, step = 0.0015f;
+  Contour3D finger;
+  std::vector<Eigen::Vector2f> xy;  // metric position at the tip's depth
+  for (int k = 30; k > 0; --k) xy.emplace_back(r, k * step);  // right side (y down the image)
+  const int cap = 17;
+  for (int k = 0; k < cap; ++k) {
+    const float a = static_cast<float>(M_PI) * (k + 0.5f) / cap;  // the apex at k = 8
+    xy.emplace_back(r * std::cos(a), -r * std::sin(a));
+  }
+  for (int k = 1; k <= 30; ++k) xy.emplace_back(-r, k * step);  // left side
+  const int n = static_cast<int>(xy.size()), apex = 30 + cap / 2;
+  for (int i = 0; i < n; ++i) {
+    const float back = std::max(0.f, xy[i].y());                  // along the finger, m
+    const float raw = z_tip - 2 * back;                           // the point's own depth
+    const float smooth = raw - 0.005f;                            // the pipeline's
+    const Eigen::Vector3f ray(xy[i].x() / z_tip, xy[i].y() / z_tip, 1.f);  // through the pixel
+    finger.points.push_back(ray * smooth);
+    finger.depth_m.push_back(smooth);
+    finger.raw_depth_m.push_back(std::abs(i - apex) <= 2 ? NAN : raw);  // rule 1 at the apex
+  }
+  FingertipRefineOptions o;
+  Eigen::Vector3f tip(0, 0, 0);
+  ASSERT_TRUE(RefineFingertip(finger, apex, o, tip));
+  EXPECT_NEAR(tip.z(), z_tip, 1e-4f);  // the rim's depth, not the smoothed one
+  // On the same camera ray.
+  EXPECT_LT((tip.normalized() - finger.points[apex].normalized()).norm(), 1e-6f);
+  // The median of the rim within the radius; a larger radius takes in the rising sides.
+  o.radius_m = 0.03f;
+  ASSERT_TRUE(RefineFingertip(finger, apex, o, tip));
+  EXPECT_LT(tip.z(), z_tip - 0.003f);
+  // No own depth near the tip, a tip without a 3D point, bad indices: false, unchanged.
+  o = FingertipRefineOptions{};
+  Contour3D gaps = finger;
+  for (int k = -10; k <= 10; ++k) gaps.raw_depth_m[apex + k] = NAN;
+  Eigen::Vector3f unchanged(1, 2, 3);
+  EXPECT_FALSE(RefineFingertip(gaps, apex, o, unchanged));
+  gaps = finger;
+  gaps.points[apex].setConstant(NAN);
+  EXPECT_FALSE(RefineFingertip(gaps, apex, o, unchanged));
+  EXPECT_FALSE(RefineFingertip(finger, -1, o, unchanged));
+  EXPECT_FALSE(RefineFingertip(finger, n, o, unchanged));
+  gaps = finger;
+  gaps.raw_depth_m.clear();  // no own depths at all
+  EXPECT_FALSE(RefineFingertip(gaps, apex, o, unchanged));
+  EXPECT_EQ(unchanged, Eigen::Vector3f(1, 2, 3));
+  o.radius_m = 0;
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(Widgets, TouchHoverPressureWithHysteresis) {
   TouchOptions o;
   TouchDetector detector(o);
