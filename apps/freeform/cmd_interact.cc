@@ -24,6 +24,9 @@ void AddTouchEvalCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--particles", opt->particles, "dynamic particles for the physics rate (0 = skip)")
       ->capture_default_str();
+  cmd->add_option("--sequence", opt->sequences,
+                  "built-in sequences to run, comma-separated (plane_1..3, curved_1..2; default: all)")
+      ->delimiter(',');
   cmd->add_flag("--no-tracking-study", *no_tracking, "skip the ATE with / without segmentation run");
   cmd->add_flag("--quiet,-q", *quiet, "no progress lines");
   cmd->callback([opt, quiet, no_tracking] {

@@ -1,19 +1,16 @@
 #include "ff/fusion/pipeline.h"
 
-#include <chrono>
-
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
+#include "ff/core/timing.h"
 #include "ff/fusion/marching_cubes.h"
 
 namespace ff::fusion {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double Ms(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
-}
+using Clock = SteadyClock;
+constexpr auto Ms = MillisecondsBetween;
 
 }  // namespace
 

@@ -197,7 +197,9 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
   o.min_contact_px = 4;
   o.max_tip_area_m2 = 1;  // a lone square patch: no finger to test
   o.min_tip_offset = 0;
-  for (float height : {0.003f, 0.02f}) {
+  // 3 mm: touches; 11 mm: in the touch map (contact distance 12 mm) but too far to touch; 2 cm:
+  // not in the touch map.
+  for (float height : {0.003f, 0.011f, 0.02f}) {
     VertexMap fg(kSmall.width, kSmall.height);
     fg.fill(Eigen::Vector3f::Zero());
     Image<float> z(kSmall.width, kSmall.height, 0.0f);
@@ -221,14 +223,20 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
       EXPECT_NEAR(c[0].height_m, height, 1e-4f);
       EXPECT_NEAR(c[0].pixel.x(), (32.5f + 0.5f) * 2 - 0.5f, 1e-3f);
       EXPECT_EQ(c[0].area_px, 36);
+      EXPECT_EQ(scratch.diagnostics.candidates, 1);
     } else {
       EXPECT_TRUE(c.empty()) << "height " << height;
+      EXPECT_EQ(scratch.diagnostics.too_far, height < o.contact_distance_m ? 1 : 0);
     }
+    EXPECT_EQ(scratch.diagnostics.patches, height < o.contact_distance_m ? 1 : 0);
     // The same patch is 6 cm x 6 cm at 1 m: a palm, not a fingertip, for the default test.
     TouchOptions tip = o;
     tip.max_tip_area_m2 = TouchOptions().max_tip_area_m2;
     ExtractTouchCandidates(map, z, mask, fg, kSmall, tip, 2.0f, c, scratch);
     EXPECT_TRUE(c.empty()) << "height " << height;
+    if (height < o.touch_distance_m) {
+      EXPECT_EQ(scratch.diagnostics.too_wide, 1);
+    }
   }
 }
 

@@ -1,9 +1,8 @@
 #include "ff/interact/interaction_pipeline.h"
 
-#include <chrono>
-
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
+#include "ff/core/timing.h"
 #include "ff/fusion/icp.h"
 #include "ff/fusion/integrate.h"
 #include "ff/fusion/raycast.h"
@@ -11,10 +10,8 @@
 namespace ff::interact {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double Ms(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
-}
+using Clock = SteadyClock;
+constexpr auto Ms = MillisecondsBetween;
 
 }  // namespace
 

@@ -65,6 +65,8 @@ class InteractionPipeline {
   const Image<uint8_t>& foreground_mask() const { return mask_.mask; }
   const ForegroundMask& foreground_components() const { return mask_; }
   const Image<uint8_t>& touch_map() const { return touch_map_.touch; }
+  /// What became of this frame's contact patches (why each was or was not a candidate).
+  const TouchDiagnostics& touch_diagnostics() const { return touch_scratch_.diagnostics; }
   /// The measurement pyramid of this frame (whole depth).
   const fusion::DepthPyramid& measurement() const { return pyramid_; }
   /// The live foreground vertices of this frame, world frame, base resolution (z = 0: none).

@@ -77,10 +77,12 @@ struct TouchOptions {
   // of a contact patch must cover less than `max_tip_area_m2` (projected; the last 3 cm of a
   // finger are ~16 mm x 30 mm = 5 cm^2, the rim of a palm or forearm on a surface ~14 cm^2 and
   // more) and its centroid must lie at least `min_tip_offset` x tip_radius_m from the patch
-  // (a fingertip's neighbours are all on one side: ~0.5; a patch inside a larger region: ~0).
+  // (a fingertip's neighbours are all on one side: ~0.5; a patch inside a larger region: ~0; a
+  // finger meeting a curved surface steeply, its end seen nearly head-on: 0.15-0.3, which 0.3
+  // rejected for whole contacts on the teapot).
   float tip_radius_m = 0.03f;
   float max_tip_area_m2 = 9e-4f;
-  float min_tip_offset = 0.3f;
+  float min_tip_offset = 0.15f;
   float max_depth_jump_m = 0.02f;  // connectivity of the contact map's components
   bool use_live_foreground = true; // contact test on the live foreground vertices (true) or on
                                    // the foreground volume's raycast (Listing 5 as printed)

@@ -101,19 +101,28 @@ void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
       if (have_fg && foreground.labels(x, y) >= 0) a.component = foreground.labels(x, y);
     }
   candidates.clear();
+  TouchDiagnostics& diag = s.diagnostics;
+  diag = TouchDiagnostics();
   const float r2 = options.tip_radius_m * options.tip_radius_m;
   const float inv_fxfy = static_cast<float>(1.0 / (intrinsics.fx * intrinsics.fy));
   for (std::size_t c = 0; c < s.sizes.size(); ++c) {
     if (s.sizes[c] < options.min_contact_px) continue;
+    ++diag.patches;
     const TouchScratch::Patch& a = s.patches[c];
     // The patch's low-percentile distance decides contact (see TouchOptions).
     float* d = s.distances.data() + a.offset;
     const std::size_t qi = static_cast<std::size_t>(options.touch_percentile * (a.filled - 1));
     std::nth_element(d, d + qi, d + a.filled);
     const float low = d[qi];
-    if (!(low < options.touch_distance_m)) continue;
+    if (!(low < options.touch_distance_m)) {
+      ++diag.too_far;
+      continue;
+    }
     // The fingertip test: the foreground around the patch is narrow and to one side of it.
-    if (have_fg && a.component < 0) continue;
+    if (have_fg && a.component < 0) {
+      ++diag.no_component;
+      continue;
+    }
     const Eigen::Vector3f q = (a.q / s.sizes[c]).cast<float>();
     double area = 0;
     Eigen::Vector3d around = Eigen::Vector3d::Zero();
@@ -129,18 +138,25 @@ void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
         around += f.cast<double>();
         ++n_around;
       }
-    if (n_around == 0 || area > options.max_tip_area_m2) continue;
+    if (n_around == 0 || area > options.max_tip_area_m2) {
+      ++diag.too_wide;
+      continue;
+    }
     const float offset = static_cast<float>((around / n_around - q.cast<double>()).norm());
-    if (offset < options.min_tip_offset * options.tip_radius_m) continue;
+    if (offset < options.min_tip_offset * options.tip_radius_m) {
+      ++diag.centred;
+      continue;
+    }
     input::TouchCandidate t;
     t.position = (a.p / s.sizes[c]).cast<float>();
     t.normal = a.n.norm() > 0 ? Eigen::Vector3f(a.n.normalized().cast<float>())
                               : Eigen::Vector3f::UnitZ();
+    t.height_m = low;
     // Pixel centres map to full resolution as (x + 0.5) * scale - 0.5.
     t.pixel = (((a.px / s.sizes[c]).array() + 0.5).cast<float>() * pixel_scale - 0.5f).matrix();
-    t.height_m = low;
     t.area_px = s.sizes[c];
     candidates.push_back(t);
+    ++diag.candidates;
   }
 }
 

@@ -32,8 +32,19 @@ struct TouchMap {
   Image<Eigen::Vector3f> surface_normal;  // the surface normal there
 };
 
+/// What became of one frame's contact patches (ExtractTouchCandidates), for diagnosis.
+struct TouchDiagnostics {
+  int patches = 0;        // touch-map components of at least min_contact_px
+  int too_far = 0;        // its touch_percentile distance is touch_distance_m or more
+  int no_component = 0;   // not on a foreground component
+  int too_wide = 0;       // the foreground around it covers more than max_tip_area_m2
+  int centred = 0;        // the foreground around it is not to one side (min_tip_offset)
+  int candidates = 0;
+};
+
 /// Reused buffers of ExtractTouchCandidates (no allocation per frame once warm).
 struct TouchScratch {
+  TouchDiagnostics diagnostics;  // of the last call
   Image<int32_t> labels;  // touch-map components
   std::vector<int> sizes;
   ComponentScratch components;

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "ff/core/error.h"
+#include "ff/core/timing.h"
 #include "ff/eval/trajectory_metrics.h"
 #include "ff/fusion/fuse_job.h"
 #include "ff/interact/interaction_pipeline.h"
@@ -270,6 +271,10 @@ SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& opti
       cj.push_back({{"h_mm", 1000 * c.height_m}, {"err_mm", 1000 * (c.position - gt_point).norm()},
                     {"px", c.area_px}});
     fj["candidates"] = cj;
+    const TouchDiagnostics& td = pipeline.touch_diagnostics();
+    fj["patches"] = {{"patches", td.patches}, {"too_far", td.too_far},
+                     {"no_component", td.no_component}, {"too_wide", td.too_wide},
+                     {"centred", td.centred}};
     frames_json.push_back(fj);
     if (options.overlay_every > 0 && (n - 1) % options.overlay_every == 0) {
       RenderInteractionOverlay(pipeline, r, overlay);
@@ -344,8 +349,7 @@ nlohmann::json ParticleRate(const InteractionPipeline& pipeline, const Rigid3d& 
   const auto t0 = std::chrono::steady_clock::now();
   particles::ExtractStaticParticles(pipeline.volume(), pipeline.fusion_options().integration.truncation_m,
                                     so, surface);
-  const double extract_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const double extract_ms = MillisecondsSince(t0);
   particles::ParticleOptions po;
   // Gravity is world -z in the simulator; the pipeline's world is its first camera's frame.
   po.gravity_mps2 = (sim_from_pipeline.inverse().rotation() * Eigen::Vector3d(0, 0, -9.81)).cast<float>();

@@ -1,0 +1,20 @@
+// Wall-clock stage timing shared by the pipelines (per-stage milliseconds in their results).
+#pragma once
+
+#include <chrono>
+
+namespace ff {
+
+using SteadyClock = std::chrono::steady_clock;
+
+/// Milliseconds from a to b.
+inline double MillisecondsBetween(SteadyClock::time_point a, SteadyClock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+/// Milliseconds from a to now.
+inline double MillisecondsSince(SteadyClock::time_point a) {
+  return MillisecondsBetween(a, SteadyClock::now());
+}
+
+}  // namespace ff
