@@ -154,6 +154,7 @@ TEST(DigitsSteps, LaserBlobsAreSplitAtSeamsAndTriangulated) {
   SeamPrior prior;
   for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = 4 - r;
   LaserOptions o;
+  o.fan_binned = false;  // the point is the centroid's ray (the fan-binned point: next test)
   LaserScratch scratch;
   std::array<LaserPoint, kNumDigits> out;
   DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d::Zero(), nullptr, o, scratch, out);
@@ -174,6 +175,81 @@ TEST(DigitsSteps, LaserBlobsAreSplitAtSeamsAndTriangulated) {
   std::array<LaserPoint, kNumDigits> again;
   DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d::Zero(), nullptr, o, scratch, again);
   EXPECT_EQ(again[3].pixels, out[3].pixels);
+}
+
+TEST(DigitsSteps, LaserScanFindsRunsAtEveryWordOffset) {
+  // The binarisation skips dark pixels 8 at a time: a run at any offset, at exactly the
+  // threshold or saturated, and at the row's end, is found whole.
+  const Intrinsics K(200, 200, 63.5, 47.5, 128, 96);
+  Plane plane;
+  plane.normal = Eigen::Vector3d(0, -1, 0);
+  plane.d = 0.01;
+  Seams seams;
+  seams.rows = 24;
+  seams.x.assign(kNumSeams * 24, -10.f);  // everything in region 4
+  SeamPrior prior;
+  for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = r;
+  LaserScratch scratch;
+  for (const uint8_t value : {uint8_t{40}, uint8_t{255}})
+    for (int x0 : {0, 1, 5, 7, 8, 9, 15, 16, 63, 121, 122}) {
+      Image<uint8_t> laser(128, 96, 0);
+      for (int x = 0; x < 128; ++x) laser(x, 59) = 39;  // just below the threshold
+      for (int x = x0; x < std::min(128, x0 + 6); ++x) laser(x, 60) = value;
+      for (int threshold : {40, 200}) {
+        if (value < threshold) continue;
+        LaserOptions o;
+        o.threshold_dn = threshold;
+        std::array<LaserPoint, kNumDigits> out;
+        DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d(0, 0.01, 0), nullptr, o, scratch, out);
+        ASSERT_TRUE(out[4].valid) << "x0 " << x0 << " value " << int(value) << " threshold " << threshold;
+        EXPECT_EQ(out[4].pixels, std::min(6, 128 - x0)) << "x0 " << x0 << " value " << int(value);
+        EXPECT_NEAR(out[4].centroid_px.x(), 0.5 * (x0 + std::min(127, x0 + 5)), 1e-9);
+      }
+    }
+}
+
+TEST(DigitsSteps, FanBinnedLaserPointIsTheModelsMeasure) {
+  // One line (row 60) on the plane y = 0.01, its left part much brighter than its right. The
+  // fan-binned point is the model's measure (kinematics.h ModelLaserPoint: rays uniform in fan
+  // angle from the apex, each hit weighted 1 / distance), independent of the pixels' brightness;
+  // the centroid's ray leans toward the bright part.
+  const Intrinsics K(200, 200, 63.5, 47.5, 128, 96);
+  Plane plane;
+  plane.normal = Eigen::Vector3d(0, -1, 0);
+  plane.d = 0.01;
+  const Eigen::Vector3d apex(0, 0.01, 0);  // on the plane
+  Image<uint8_t> laser(128, 96, 0);
+  for (int x = 20; x < 110; ++x) laser(x, 60) = x < 50 ? 250 : 60;
+  Seams seams;
+  seams.rows = 24;
+  seams.x.assign(kNumSeams * 24, -10.f);  // everything in region 4
+  SeamPrior prior;
+  for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = r;
+  LaserOptions o;
+  o.max_height_px = 5;
+  LaserScratch scratch;
+  std::array<LaserPoint, kNumDigits> binned, plain;
+  DetectLaserPoints(laser, seams, prior, 4, K, plane, apex, nullptr, o, scratch, binned);
+  o.fan_binned = false;
+  DetectLaserPoints(laser, seams, prior, 4, K, plane, apex, nullptr, o, scratch, plain);
+  ASSERT_TRUE(binned[4].valid);
+  ASSERT_TRUE(plain[4].valid);
+  // The model's measure of this line: z = 0.16 m (row 60), x over the pixels' footprint.
+  const double z = 0.01 / ((60 - K.cy) / K.fy);
+  const double x_lo = (19.5 - K.cx) / K.fx * z, x_hi = (109.5 - K.cx) / K.fx * z;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double weight = 0;
+  const double phi_lo = std::atan2(x_lo, z), phi_hi = std::atan2(x_hi, z);
+  for (double phi = phi_lo; phi <= phi_hi; phi += 1e-4) {
+    const Eigen::Vector3d p(z * std::tan(phi), 0.01, z);
+    const double t = (p - apex).norm();
+    sum += p / t;
+    weight += 1 / t;
+  }
+  const Eigen::Vector3d expected = sum / weight;
+  EXPECT_LT((binned[4].point_cam - expected).norm(), 0.0005);
+  EXPECT_NEAR(binned[4].point_cam.y(), 0.01, 1e-6);  // on the plane
+  EXPECT_GT((plain[4].point_cam - expected).norm(), 0.003);
 }
 
 TEST(DigitsSteps, FingertipTemplateFindsASphere) {
@@ -384,6 +460,67 @@ TEST(DigitsKinematics, IkFitsDipWhenTheFingertipIsSeen) {
     }
 }
 
+TEST(DigitsKinematics, SilhouetteEndIsTheFingertipOrTheKnuckle) {
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f) {
+    const FingerModel& m = models[f];
+    // Straight: the fingertip sphere. Curled (MCP 90, PIP 100): the PIP knuckle.
+    const Eigen::Vector4d straight = m.EndAt(0, 0), curled = m.EndAt(90 * kDeg, 100 * kDeg);
+    EXPECT_LT((straight.head<3>() - m.TipAt(0, 0).cast<double>()).norm(), 1e-4) << sim::FingerName(f);
+    EXPECT_NEAR(straight.w(), m.tip_radius, 1e-6);
+    EXPECT_NEAR(curled.w(), m.joint_radius[0], 1e-6) << sim::FingerName(f);
+    const Eigen::Vector3d pip = m.pivot + m.len[0] * (std::cos(90 * kDeg) * m.dir0 + std::sin(90 * kDeg) * m.dir90);
+    EXPECT_LT((curled.head<3>() - pip).norm(), 1e-4) << sim::FingerName(f);
+    // The end's image reaches at least as high as every joint's (it is the highest).
+    const Eigen::Vector4d e = m.EndAtDip(90 * kDeg, 100 * kDeg, 60 * kDeg);
+    const double v_end = cal.intrinsics.fy * (e.y() - e.w()) / e.z();
+    const Eigen::Vector3d tip = m.TipAtDip(90 * kDeg, 100 * kDeg, 60 * kDeg);
+    EXPECT_LE(v_end, cal.intrinsics.fy * (tip.y() - m.tip_radius) / tip.z() + 1e-9);
+  }
+}
+
+TEST(DigitsKinematics, IkUsesTheKnuckleEndOfACurledFinger) {
+  // Model observations of curled fingers: the laser point and the region end at the top of the
+  // PIP knuckle (LED depth 30 % too far). IK recovers MCP and PIP.
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  Intrinsics pinhole = cal.intrinsics;
+  pinhole.distortion = Distortion();
+  IkOptions ik;
+  ik.lambda_coupling = 0;
+  ik.lambda_curl = 0;
+  int checked = 0;
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f)
+    for (const auto& ab : {std::array<double, 2>{85, 95}, std::array<double, 2>{70, 90}}) {
+      const double a = ab[0] * kDeg, b = ab[1] * kDeg;
+      Eigen::Vector3f lp;
+      if (!models[f].LaserAt(a, b, lp)) continue;
+      const Eigen::Vector4d e = models[f].EndAt(a, b);
+      ASSERT_GT(std::abs(e.w() - models[f].tip_radius), 1e-5) << "curled: the end is a knuckle";
+      const Eigen::Vector2d top(pinhole.fx * e.x() / e.z() + pinhole.cx,
+                                pinhole.fy * (e.y() - e.w()) / e.z() + pinhole.cy);
+      const std::vector<Eigen::Vector3d> tips = {Eigen::Vector3d(top.x(), top.y(), -1.3 * e.head<3>().norm())};
+      const Eigen::Vector3d las = lp.cast<double>();
+      const DigitAngleEstimate est = SolveIk(models[f], pinhole, &las, tips, nullptr, ik);
+      // The fit explains both: its own silhouette end meets the region end, its laser point the
+      // observed one (the fingertip sphere, far below the knuckle in the image, would not).
+      const Eigen::Vector4d ee = models[f].EndAt(est.a, est.b);
+      const Eigen::Vector3d ce = ApplyAbduction(models[f], ee.head<3>(), est.abd);
+      const Eigen::Vector2d top_e(pinhole.fx * ce.x() / ce.z() + pinhole.cx,
+                                  pinhole.fy * (ce.y() - ee.w()) / ce.z() + pinhole.cy);
+      EXPECT_LT((top_e - top).norm(), 3.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
+      Eigen::Vector3f lp_e;
+      ASSERT_TRUE(models[f].LaserAt(est.a, est.b, lp_e));
+      EXPECT_LT((ApplyAbduction(models[f], lp_e.cast<double>(), est.abd) - las).norm(), 0.002) << sim::FingerName(f);
+      EXPECT_NEAR(est.a / kDeg, ab[0], 5.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
+      EXPECT_NEAR(est.b / kDeg, ab[1], 10.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
+      EXPECT_FALSE(est.dip_free) << "a knuckle says nothing about DIP";
+      ++checked;
+    }
+  EXPECT_GT(checked, 3);
+}
+
 TEST(DigitsKinematics, FkReturnsTheAnglesOfNaturalFlex) {
   // FK on a noise-free render of a naturally flexing finger (MCP = 0.54 PIP, DIP = 0.84 PIP).
   const sim::DigitsSensorOptions o = NoiseFree();
@@ -399,8 +536,11 @@ TEST(DigitsKinematics, FkReturnsTheAnglesOfNaturalFlex) {
     const DigitsResult& r = pipeline.Process(rig.frames);
     for (int f = sim::kIndex; f <= sim::kPinky; ++f) {
       ASSERT_TRUE(r.laser[f].valid) << sim::FingerName(f) << " pip " << pip;
-      EXPECT_NEAR(r.fk_pose.angles[f][2] / kDeg, pip, 5.0) << sim::FingerName(f);
-      EXPECT_NEAR(r.ik_pose.angles[f][2] / kDeg, pip, 6.0) << sim::FingerName(f);
+      // The fan-binned laser point is the model's own measure: FK within 2.5 deg (it needed 5
+      // with the centroid's ray). IK fits DIP to the region end, and PIP trades with it along
+      // the fingertip's ray (docs/digits.md): within 10 deg (the ring at PIP 60 reads 50).
+      EXPECT_NEAR(r.fk_pose.angles[f][2] / kDeg, pip, 2.5) << sim::FingerName(f);
+      EXPECT_NEAR(r.ik_pose.angles[f][2] / kDeg, pip, 10.0) << sim::FingerName(f);
     }
   }
 }
@@ -479,6 +619,9 @@ TEST(DigitsOptionsTest, NonsenseIsRejected) {
   EXPECT_THROW(o.Check(), ff::Error);
   o = DigitsOptions();
   o.laser.max_height_thumb_px = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.laser.fan_bin_rad = 0;
   EXPECT_THROW(o.Check(), ff::Error);
   DigitsEvalOptions e;
   EXPECT_THROW(e.Check(), ff::Error);  // no --out

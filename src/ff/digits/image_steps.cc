@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <opencv2/imgproc.hpp>
@@ -35,6 +36,7 @@ void LaserOptions::Check() const {
   FF_CHECK(threshold_dn >= 1 && threshold_dn <= 255, "laser: threshold_dn must be in [1, 255], got ", threshold_dn);
   FF_CHECK(min_pixels >= 1 && max_pixels >= min_pixels, "laser: need 1 <= min_pixels <= max_pixels");
   FF_CHECK(max_height_px >= 1 && max_height_thumb_px >= 1 && max_range_m > 0, "laser: bad blob shape / range limits");
+  FF_CHECK(fan_bin_rad > 0 && fan_bin_rad <= 0.1, "laser: fan_bin_rad must be in (0, 0.1] rad, got ", fan_bin_rad);
 }
 
 void FingertipOptions::Check() const {
@@ -337,7 +339,7 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
                        LaserScratch& sc, std::array<LaserPoint, kNumDigits>& out) {
   for (auto& p : out) p = LaserPoint();
   const int w = laser.width(), h = laser.height();
-  if (models != nullptr && (sc.rays.width() != w || sc.rays.height() != h || sc.rays_fx != K.fx)) {
+  if (sc.rays.width() != w || sc.rays.height() != h || sc.rays_fx != K.fx) {
     sc.rays.resize(w, h);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x)
@@ -355,12 +357,17 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
       lat_p[d] = (*models)[d].pivot.cast<float>();
     }
   const float max_lat = static_cast<float>(options.max_digit_distance_m);
-  auto pixel_digit = [&](int x, int y) {
+  // The pixel's ray met with the laser plane (false when parallel).
+  auto pixel_point = [&](int x, int y, Eigen::Vector3f& p) {
     const Eigen::Vector2f r = sc.rays(x, y);
     const Eigen::Vector3f ray(r.x(), r.y(), 1.f);
     const float den = nf.dot(ray);
-    if (std::abs(den) < 1e-9f) return static_cast<int>(sim::kThumb);
-    const Eigen::Vector3f p = (-df / den) * ray;
+    if (std::abs(den) < 1e-9f) return false;
+    p = (-df / den) * ray;
+    return true;
+  };
+  // The digit of a pixel's 3D point p (from pixel_point).
+  auto point_digit = [&](const Eigen::Vector3f& p) {
     int best = sim::kThumb;
     float best_d = max_lat;
     for (int d = sim::kIndex; d < kNumDigits; ++d) {
@@ -373,6 +380,9 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     return best;
   };
   const int T = options.threshold_dn;
+  const bool swar = T < 128;
+  constexpr uint64_t kHigh = 0x8080808080808080ull, kOnes = 0x0101010101010101ull;
+  const uint64_t swar_add = swar ? static_cast<uint64_t>(128 - T) * kOnes : 0;
   // Row runs of the binarised image, 8-connected to the previous row's runs (union-find).
   sc.runs.clear();
   sc.parent.clear();
@@ -386,6 +396,18 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     const std::size_t row_begin = sc.runs.size();
     std::size_t p = prev_begin;
     for (int x = 0; x < w; ++x) {
+      // Skip 8 dark pixels at a time (most of the image): a word has no byte >= T (< 128) when
+      // no byte has its high bit set, neither itself nor after adding 128 - T (a carry out of a
+      // byte only happens when that byte's own high bit is set, so no lit byte is missed).
+      if (swar && (x & 7) == 0) {
+        while (x + 8 <= w) {
+          uint64_t v;
+          std::memcpy(&v, r + x, 8);
+          if (((v | (v + swar_add)) & kHigh) != 0) break;
+          x += 8;
+        }
+        if (x >= w) break;
+      }
       if (r[x] < T) continue;
       const int x0 = x;
       while (x < w && r[x] >= T) ++x;
@@ -405,16 +427,25 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
   // Blobs per (component, region): merged components are split at the seams.
   const std::size_t n_blobs = sc.runs.size() * kNumDigits;
   if (sc.blobs.size() < n_blobs) sc.blobs.resize(n_blobs);
-  std::vector<int> touched;
-  touched.reserve(64);
+  std::vector<int>& touched = sc.touched;
+  touched.clear();
+  // Per pixel its blob and 3D point are kept for the fan-binned second pass.
+  sc.pixels.clear();
   for (const auto& run : sc.runs) {
     const int label = find(run.label);
     const int row_small = std::clamp(static_cast<int>((run.y + 0.5) / factor), 0, seams.rows - 1);
     const uint8_t* r = laser.row(run.y);
     for (int x = run.x0; x <= run.x1; ++x) {
-      const int region =
-          models != nullptr ? pixel_digit(x, run.y) : seams.Region(SmallFromFull(x, factor), row_small);
+      Eigen::Vector3f p = Eigen::Vector3f::Zero();
+      const bool on_plane = (models != nullptr || options.fan_binned) && pixel_point(x, run.y, p);
+      int region;
+      if (models != nullptr)
+        region = on_plane ? point_digit(p) : static_cast<int>(sim::kThumb);
+      else
+        region = seams.Region(SmallFromFull(x, factor), row_small);
       const int key = label * kNumDigits + region;
+      if (options.fan_binned && on_plane)
+        sc.pixels.push_back({key, static_cast<float>(r[x] - T + 1), p});
       LaserScratch::Blob& b = sc.blobs[key];
       if (b.count == 0) {
         touched.push_back(key);
@@ -435,11 +466,13 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
   }
   std::array<double, kNumDigits> best_dist;
   best_dist.fill(std::numeric_limits<double>::infinity());
+  std::array<int, kNumDigits> chosen_label;  // the component each digit's point comes from
+  chosen_label.fill(-1);
   for (int key : touched) {
     LaserScratch::Blob& b = sc.blobs[key];
+    b.digit = -1;
     const int region = key % kNumDigits;
     const int count = b.count;
-    b.count = 0;  // reset for the next frame
     if (count < options.min_pixels || count > options.max_pixels) continue;
     const int height = b.y_max - b.y_min + 1, width = b.x_max - b.x_min + 1;
     if (height > std::max(options.max_height_px, options.max_height_thumb_px) || width < 2) continue;
@@ -477,13 +510,92 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     // The thumb lies diagonally across the image (and its line's pixels near the index's
     // plane): its line may be taller than a finger's.
     if (height > (digit == sim::kThumb ? options.max_height_thumb_px : options.max_height_px)) continue;
+    b.digit = digit;
     if (dist < best_dist[digit]) {
       best_dist[digit] = dist;
+      chosen_label[digit] = key / kNumDigits;
       out[digit].valid = true;
       out[digit].centroid_px = c;
       out[digit].point_cam = p;
       out[digit].pixels = count;
     }
+  }
+  // Merge the parts of the chosen component that were given the same digit (a line crossing
+  // another digit's plane is split there, then both parts fit the same digit).
+  for (int d = 0; d < kNumDigits; ++d) {
+    if (chosen_label[d] < 0) continue;
+    double sw = 0, sx = 0, sy = 0;
+    int count = 0, parts = 0;
+    for (int key : touched) {
+      const LaserScratch::Blob& b = sc.blobs[key];
+      if (b.digit != d || key / kNumDigits != chosen_label[d]) continue;
+      sw += b.sw;
+      sx += b.sx;
+      sy += b.sy;
+      count += b.count;
+      ++parts;
+    }
+    if (parts > 1) {
+      out[d].centroid_px = Eigen::Vector2d(sx / sw, sy / sw);
+      out[d].pixels = count;
+      const Eigen::Vector2d u = UndistortPixel(K, out[d].centroid_px);
+      const Eigen::Vector3d ray((u.x() - K.cx) / K.fx, (u.y() - K.cy) / K.fy, 1.0);
+      const double den = plane.normal.dot(ray);
+      if (std::abs(den) > 1e-9 && -plane.d / den > 0) out[d].point_cam = (-plane.d / den) * ray;
+    }
+  }
+  // The fan-binned point (LaserOptions::fan_binned): a second pass over the chosen components'
+  // pixels, binned by their fan angle about the apex. The bins are uniform in tan(angle) (one
+  // division per pixel) and weigh their angular width: the same as uniform angle bins.
+  const bool any = std::any_of(chosen_label.begin(), chosen_label.end(), [](int l) { return l >= 0; });
+  if (options.fan_binned && any) {
+    const double s_max = std::tan(80.0 * M_PI / 180.0);  // fan angles within +-80 deg of forward
+    const double ds = options.fan_bin_rad;  // fan_bin_rad wide ahead, narrower off-axis
+    const int n_bins = static_cast<int>(std::ceil(2 * s_max / ds));
+    if (sc.fan_bins.size() != static_cast<std::size_t>(n_bins) * kNumDigits || sc.fan_bin_ds != ds) {
+      sc.fan_bins.assign(static_cast<std::size_t>(n_bins) * kNumDigits, Eigen::Vector4d::Zero());
+      sc.fan_bin_width.resize(n_bins);
+      for (int k = 0; k < n_bins; ++k)
+        sc.fan_bin_width[k] = std::atan(-s_max + (k + 1) * ds) - std::atan(-s_max + k * ds);
+      sc.fan_bin_ds = ds;
+    }
+    sc.touched_bins.clear();
+    // In-plane basis: bu = the camera's z projected into the plane, bv across.
+    const Eigen::Vector3d n = plane.normal;
+    Eigen::Vector3d bu = Eigen::Vector3d::UnitZ() - n.z() * n;
+    if (bu.norm() < 1e-6) bu = Eigen::Vector3d::UnitX() - n.x() * n;
+    bu.normalize();
+    const Eigen::Vector3d bv = n.cross(bu);
+    const Eigen::Vector3f bu_f = bu.cast<float>(), bv_f = bv.cast<float>(), o_f = laser_origin.cast<float>();
+    const float inv_ds = static_cast<float>(1.0 / ds), s_max_f = static_cast<float>(s_max);
+    for (const LaserScratch::Pixel& px : sc.pixels) {
+      const int d = sc.blobs[px.key].digit;
+      if (d < 0 || chosen_label[d] != px.key / kNumDigits) continue;
+      const Eigen::Vector3f wv = px.p - o_f;
+      const float fwd = wv.dot(bu_f);
+      if (fwd <= 1e-6f) continue;  // behind the apex: no fan ray reaches it
+      const float t = std::clamp(wv.dot(bv_f) / fwd, -s_max_f, s_max_f);
+      const int bin = std::min(static_cast<int>((t + s_max_f) * inv_ds), n_bins - 1);
+      Eigen::Vector4d& acc = sc.fan_bins[static_cast<std::size_t>(d) * n_bins + bin];
+      if (acc.w() == 0) sc.touched_bins.push_back(d * n_bins + bin);
+      acc += Eigen::Vector4d(px.w * px.p.x(), px.w * px.p.y(), px.w * px.p.z(), px.w);
+    }
+    std::array<Eigen::Vector4d, kNumDigits> sum;
+    sum.fill(Eigen::Vector4d::Zero());
+    for (int k : sc.touched_bins) {
+      Eigen::Vector4d& acc = sc.fan_bins[k];
+      const Eigen::Vector3d q = acc.head<3>() / acc.w();
+      // Irradiance ~ 1 / distance, times the bin's angular width.
+      const double wgt = sc.fan_bin_width[k % n_bins] / std::max((q - laser_origin).norm(), 1e-3);
+      sum[k / n_bins] += Eigen::Vector4d(wgt * q.x(), wgt * q.y(), wgt * q.z(), wgt);
+      acc.setZero();
+    }
+    for (int d = 0; d < kNumDigits; ++d)
+      if (chosen_label[d] >= 0 && sum[d].w() > 0) out[d].point_cam = sum[d].head<3>() / sum[d].w();
+  }
+  for (int key : touched) {
+    sc.blobs[key].count = 0;  // reset for the next frame
+    sc.blobs[key].digit = -1;
   }
 }
 
@@ -670,7 +782,7 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
       } else {
         if (top[r] < 0) continue;
         // The end point: the middle of the region's top row (its upper edge), reported as is;
-        // IK compares it with the top of the model's fingertip sphere.
+        // IK compares it with the top of the model's end sphere (fingertip or knuckle).
         int lo = 0, hi = 0;
         if (region_span(top[r], r, lo, hi) == 0) continue;
         end_x = 0.5 * (lo + hi);

@@ -9,7 +9,8 @@
 //      1-D Sobel response (seam carving, Avidan and Shamir 2007) through the matched valley or,
 //      where no valley was found, through the gap the calibration predicts.
 //   5. DetectLaserPoints: binarise, connected components over row runs, components split at
-//      the seams, filtered by size and shape, centroid ray intersected with the laser plane.
+//      the seams, filtered by size and shape, the pixels' rays intersected with the laser plane
+//      and averaged per fan angle (the model's measure; LaserOptions::fan_binned).
 //   6. DetectFingertips: one candidate per finger, its end (followed up the hand mask from its
 //      laser line, else its seam region's top), checked by the thesis' template: depth from
 //      inverse-square fall-off with the radial correction D = sqrt(k / I) / cos(atan(r / f)),
@@ -105,6 +106,14 @@ struct LaserOptions {
   // A laser pixel belongs to the digit whose principal plane (or, thumb, laser locus) is nearest
   // to its 3D point on the laser plane, if within this, metres.
   double max_digit_distance_m = 0.012;
+  // The 3D point of a digit's line: the mean of its pixels' 3D points binned by fan angle (bins
+  // of fan_bin_rad, each bin's points brightness-weighted, the bins weighted 1 / distance as the
+  // fan's irradiance), the same measure as the model's laser centroid (kinematics.h
+  // ModelLaserPoint samples the fan uniformly in angle). false: the ray through the pixels'
+  // brightness-weighted image centroid (pixels crowd where the line is far or oblique, so that
+  // point is biased toward them: 1-2 mm on the thumb, up to 3 mm on a curled finger).
+  bool fan_binned = true;
+  double fan_bin_rad = 0.4 * M_PI / 180.0;
   void Check() const;
 };
 
@@ -126,15 +135,28 @@ struct LaserScratch {
   struct Blob {
     double sw = 0, sx = 0, sy = 0;
     int count = 0, y_min = 0, y_max = 0, x_min = 0, x_max = 0;
+    int digit = -1;  // the digit this (component, region) part was given, -1: none
   };
   std::vector<Blob> blobs;  // [label * kNumDigits + region or digit]
+  std::vector<int> touched;  // blobs in use this frame
+  struct Pixel {
+    int key;            // its blob
+    float w;            // brightness weight
+    Eigen::Vector3f p;  // on the laser plane
+  };
+  std::vector<Pixel> pixels;              // this frame's laser pixels (fan_binned)
+  std::vector<Eigen::Vector4d> fan_bins;  // [digit * bins + bin]: sum of w p, sum of w
+  std::vector<double> fan_bin_width;      // angular width per bin, radians
+  double fan_bin_ds = 0;
+  std::vector<int> touched_bins;
   Image<Eigen::Vector2f> rays;  // undistorted normalised coordinates per pixel (built once)
   double rays_fx = 0;
 };
 
 /// 5. One laser point per digit (hand.h order). With `models`, merged components are split
 /// where their pixels' 3D points change digit (the calibrated principal planes); without, at
-/// the seams (regions mapped to digits by `prior`).
+/// the seams (regions mapped to digits by `prior`). The parts of one component given the same
+/// digit are merged again (the thumb's long line crosses the index's and middle's planes).
 void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const SeamPrior& prior, int factor,
                        const Intrinsics& intrinsics, const Plane& laser_plane, const Eigen::Vector3d& laser_origin,
                        const std::array<FingerModel, kNumDigits>* models, const LaserOptions& options,

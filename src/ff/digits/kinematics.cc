@@ -24,7 +24,27 @@ struct Segment {
 struct DigitGeometry {
   std::vector<Segment> segments;
   Eigen::Vector3d pivot, tip_center;
+  std::vector<Eigen::Vector3d> joints;  // the chain's joint centres (camera frame) and radii
+  std::vector<double> radii;
 };
+
+// Of the spheres (centre, radius), the one whose image reaches highest (smallest v of its top
+// edge, pinhole fx, fy, cy): the end of the digit's silhouette seen from the wrist.
+template <typename It>
+Eigen::Vector4d HighestSphere(It begin, It end, double fy, double cy) {
+  Eigen::Vector4d best(0, 0, 0, 0);
+  double best_v = std::numeric_limits<double>::infinity();
+  for (It it = begin; it != end; ++it) {
+    const Eigen::Vector4d& s = *it;
+    if (s.z() <= 1e-3) continue;
+    const double v = fy * (s.y() - s.w()) / s.z() + cy;
+    if (v < best_v) {
+      best_v = v;
+      best = s;
+    }
+  }
+  return best;
+}
 
 DigitGeometry Geometry(const DigitsCalibration& cal, int finger, const std::array<double, 4>& angles) {
   sim::HandPose pose;
@@ -40,6 +60,8 @@ DigitGeometry Geometry(const DigitsCalibration& cal, int finger, const std::arra
     r[i] = joints.radius_m[chain[i]];
   }
   DigitGeometry g;
+  g.joints = p;
+  g.radii = r;
   g.pivot = finger == sim::kThumb ? p[0] : p[1];
   g.tip_center = p[n - 1] - (p[n - 1] - p[n - 2]).normalized() * r[n - 1];
   for (int i = 0; i + 1 < n; ++i) {
@@ -195,6 +217,27 @@ Eigen::Vector3d FingerModel::TipAtDip(double a, double b, double dip) const {
   return p;
 }
 
+Eigen::Vector4d FingerModel::EndAt(double a, double b) const {
+  const double fa = std::clamp((a - a0) / da, 0.0, na - 1.0), fb = std::clamp((b - b0) / db, 0.0, nb - 1.0);
+  const int ia = std::min(static_cast<int>(fa), na - 2), ib = std::min(static_cast<int>(fb), nb - 2);
+  const double ta = fa - ia, tb = fb - ib;
+  return Lerp(Lerp(end[ia * nb + ib], end[ia * nb + ib + 1], tb),
+              Lerp(end[(ia + 1) * nb + ib], end[(ia + 1) * nb + ib + 1], tb), ta)
+      .cast<double>();
+}
+
+Eigen::Vector4d FingerModel::EndAtDip(double a, double b, double dip) const {
+  const double t[3] = {a, a + b, a + b + dip};
+  const double r[3] = {joint_radius[0], joint_radius[1], tip_radius};
+  std::array<Eigen::Vector4d, 3> spheres;
+  Eigen::Vector3d p = pivot;
+  for (int k = 0; k < 3; ++k) {
+    p += len[k] * (std::cos(t[k]) * dir0 + std::sin(t[k]) * dir90);
+    spheres[k] = Eigen::Vector4d(p.x(), p.y(), p.z(), r[k]);
+  }
+  return HighestSphere(spheres.begin(), spheres.end(), end_fy, end_cy);
+}
+
 Eigen::Vector3d ApplyAbduction(const FingerModel& model, const Eigen::Vector3d& p, double abd) {
   if (abd == 0) return p;
   return model.pivot + Eigen::AngleAxisd(abd, model.abd_axis) * (p - model.pivot);
@@ -222,12 +265,25 @@ std::array<FingerModel, sim::kNumFingers> BuildFingerModels(const DigitsCalibrat
     m.nb = static_cast<int>(std::ceil((m.b_max - m.b_min) / m.db - 1e-9)) + 1;
     m.laser.assign(static_cast<std::size_t>(m.na) * m.nb, Eigen::Vector3f::Constant(kNaN));
     m.tip.assign(m.laser.size(), Eigen::Vector3f::Zero());
+    m.end.assign(m.laser.size(), Eigen::Vector4f::Zero());
+    m.end_fy = cal.intrinsics.fy;
+    m.end_cy = cal.intrinsics.cy;
+    m.tip_radius = sim::FingertipRadius(cal.shape, f);
     ParallelForDynamic(0, m.na * m.nb, 16, [&](int k) {
       const double a = m.a0 + (k / m.nb) * m.da, b = m.b0 + (k % m.nb) * m.db;
       const std::array<double, 4> angles = DigitAngles(f, a, b, 0);
       Eigen::Vector3d c;
       if (ModelLaserPoint(cal, f, angles, options.laser_ray_step_rad, c)) m.laser[k] = c.cast<float>();
-      m.tip[k] = Geometry(cal, f, angles).tip_center.cast<float>();
+      const DigitGeometry g = Geometry(cal, f, angles);
+      m.tip[k] = g.tip_center.cast<float>();
+      if (!thumb && g.joints.size() >= 5) {
+        const std::size_t n = g.joints.size();
+        const std::array<Eigen::Vector4d, 3> spheres = {
+            Eigen::Vector4d(g.joints[n - 3].x(), g.joints[n - 3].y(), g.joints[n - 3].z(), g.radii[n - 3]),
+            Eigen::Vector4d(g.joints[n - 2].x(), g.joints[n - 2].y(), g.joints[n - 2].z(), g.radii[n - 2]),
+            Eigen::Vector4d(g.tip_center.x(), g.tip_center.y(), g.tip_center.z(), m.tip_radius)};
+        m.end[k] = HighestSphere(spheres.begin(), spheres.end(), m.end_fy, m.end_cy).cast<float>();
+      }
     });
     const DigitGeometry rest = Geometry(cal, f, DigitAngles(f, 0, thumb ? kThumbFkAbductionRad : 0, 0));
     m.pivot = rest.pivot;
@@ -242,7 +298,6 @@ std::array<FingerModel, sim::kNumFingers> BuildFingerModels(const DigitsCalibrat
       m.abd_axis = z_cam;
     }
     m.lateral_normal = m.abd_axis.cross(rest.tip_center - m.pivot).normalized();
-    m.tip_radius = sim::FingertipRadius(cal.shape, f);
     if (!thumb) {
       // The planar chain (TipAtDip): bone directions at 0 and 90 deg of flexion, segment lengths.
       const DigitGeometry bent = Geometry(cal, f, DigitAngles(f, M_PI / 2, 0, 0));
@@ -252,6 +307,9 @@ std::array<FingerModel, sim::kNumFingers> BuildFingerModels(const DigitsCalibrat
       m.dir0 = (rest.tip_center - m.pivot) / total;
       m.dir90 = (bent.tip_center - m.pivot).normalized();
       for (int k = 0; k < 3; ++k) m.len[k] = (rest.segments[ns - 3 + k].b - rest.segments[ns - 3 + k].a).norm();
+      const std::size_t nj = rest.joints.size();
+      FF_CHECK(nj >= 5, "digits model: finger ", f, " has ", nj, " joints, expected >= 5");
+      m.joint_radius = {rest.radii[nj - 3], rest.radii[nj - 2]};
       // The chain must reproduce the sphere-traced geometry (a wrong hand.h convention would not).
       const std::array<double, 4> test = {0.5, 0, 0.7, 0.3};
       const double err = (m.TipAtDip(0.5, 0.7, 0.3) - Geometry(cal, f, test).tip_center).norm();
@@ -362,22 +420,46 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
                 double dip) {
   double e = 0;
   const bool free_dip = dip >= 0 && m.finger != sim::kThumb;
+  // The abduction rotation, once per call (it applies to the fingertip, the end sphere and the
+  // laser point).
+  const Eigen::Matrix3d R = abd == 0 ? Eigen::Matrix3d::Identity()
+                                     : Eigen::AngleAxisd(abd, m.abd_axis).toRotationMatrix();
+  auto rotate = [&](const Eigen::Vector3d& p) -> Eigen::Vector3d {
+    return abd == 0 ? p : Eigen::Vector3d(m.pivot + R * (p - m.pivot));
+  };
   {
     // Eq. 7.2: reprojection of the fingertip onto the nearest fingertip peak, truncated (the
     // peak may be another digit's, or this digit's tip may be hidden).
-    const Eigen::Vector3d tip =
-        ApplyAbduction(m, free_dip ? m.TipAtDip(a, b, dip) : m.TipAt(a, b).cast<double>(), abd);
+    const Eigen::Vector3d tip = rotate(free_dip ? m.TipAtDip(a, b, dip) : m.TipAt(a, b).cast<double>());
     double r2 = o.led_outlier_px * o.led_outlier_px;
+    // Region ends are compared with the top of the silhouette's end sphere in the image (the
+    // fingertip, or the PIP knuckle of a curled finger; thumb: its fingertip).
+    Eigen::Vector2d top = Eigen::Vector2d::Zero();
+    double end_dist = 0;  // 0: no region end among the candidates (or behind the camera)
+    for (const Eigen::Vector3d& t : tips) {
+      if (t.z() >= 0) continue;
+      Eigen::Vector4d sphere;
+      if (o.end_at_knuckle && m.finger != sim::kThumb && !m.end.empty()) {
+        sphere = free_dip ? m.EndAtDip(a, b, dip) : m.EndAt(a, b);
+      } else {
+        const Eigen::Vector3d c = free_dip ? m.TipAtDip(a, b, dip) : m.TipAt(a, b).cast<double>();
+        sphere = Eigen::Vector4d(c.x(), c.y(), c.z(), m.tip_radius);
+      }
+      const Eigen::Vector3d c = rotate(sphere.head<3>());
+      if (c.z() > 1e-3) {
+        top = Eigen::Vector2d(K.fx * c.x() / c.z() + K.cx, K.fy * (c.y() - sphere.w()) / c.z() + K.cy);
+        end_dist = c.norm();
+      }
+      break;
+    }
     if (tip.z() > 1e-3) {
       const Eigen::Vector2d px(K.fx * tip.x() / tip.z() + K.cx, K.fy * tip.y() / tip.z() + K.cy);
       const double dist = tip.norm();
-      // The top of the fingertip sphere's image (the silhouette's upper edge), for region ends.
-      const Eigen::Vector2d top(px.x(), px.y() - K.fy * m.tip_radius / tip.z());
       for (const Eigen::Vector3d& t : tips) {
         if (t.z() < 0) {
           // LED depth at a silhouette reads too far (grazing skin is dark): a one-sided band.
           const double led = -t.z();
-          if (dist >= o.end_depth_min * led && dist <= o.end_depth_max * led)
+          if (end_dist > 0 && end_dist >= o.end_depth_min * led && end_dist <= o.end_depth_max * led)
             r2 = std::min(r2, (top - t.head<2>()).squaredNorm());
         }
         else if (std::abs(t.z() - dist) <= o.led_depth_tolerance * dist)
@@ -395,7 +477,7 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
   const double cap = (o.las_outlier_m * o.las_outlier_m) / (o.sigma_las_m * o.sigma_las_m);
   if (obs_hit) {
     if (model_hit) {
-      const Eigen::Vector3d p = ApplyAbduction(m, model_p.cast<double>(), abd);
+      const Eigen::Vector3d p = rotate(model_p.cast<double>());
       e += o.lambda_las * std::min((p - *laser_obs).squaredNorm() / (o.sigma_las_m * o.sigma_las_m), cap);
     } else {
       e += o.lambda_las * (cap + o.miss_penalty);
@@ -490,7 +572,12 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
     IkOptions no_led = o;
     no_led.lambda_led = 0;
     const double e_rest = IkEnergy(m, K, laser_obs, tips, out.a, out.b, out.abd, no_led);
-    if (out.energy - e_rest < 0.999 * e_led_cap) {
+    // ... and only when that fingertip is the silhouette's end (a curled finger's end is its PIP
+    // knuckle, which says nothing about DIP).
+    const bool end_is_tip = m.end.empty() || !o.end_at_knuckle ||
+                            (m.EndAt(out.a, out.b).head<3>() - m.TipAt(out.a, out.b).cast<double>()).norm() < 1e-3;
+    const bool has_peak = std::any_of(tips.begin(), tips.end(), [](const Eigen::Vector3d& t) { return t.z() >= 0; });
+    if (out.energy - e_rest < 0.999 * e_led_cap && (end_is_tip || has_peak)) {
       const sim::JointLimits& limits = sim::DefaultJointLimits();
       const double dip_min = limits[m.finger][3][0], dip_max = limits[m.finger][3][1];
       double a = out.a, b = out.b, abd = out.abd, dip = std::clamp(kDipPerPip * out.b, dip_min, dip_max);

@@ -61,6 +61,11 @@ struct FingerModel {
   // digit) and the fingertip sphere centre, camera frame.
   std::vector<Eigen::Vector3f> laser;
   std::vector<Eigen::Vector3f> tip;
+  // Fingers: the end of the digit's silhouette seen from the wrist camera, the joint sphere
+  // (PIP, DIP or fingertip: centre xyz, radius w) whose image reaches highest. A straight
+  // finger ends at its fingertip, a curled one at a knuckle (PIP; DIP when half curled): what the region end of
+  // DetectFingertips finds (the walk up the hand mask ends there).
+  std::vector<Eigen::Vector4f> end;
   Eigen::Vector3d pivot = Eigen::Vector3d::Zero();     // MCP joint (abduction pivot)
   Eigen::Vector3d abd_axis = Eigen::Vector3d::UnitY(); // +abduction rotates about this axis
   // FK curve samples: parameter s and the laser centroid along the natural-flex curve.
@@ -80,12 +85,18 @@ struct FingerModel {
   Eigen::Vector3d dir0 = Eigen::Vector3d::Zero(), dir90 = Eigen::Vector3d::Zero();  // unit, camera frame
   std::array<double, 3> len{};  // proximal, middle, distal (to the fingertip sphere centre), metres
   double tip_radius = 0;        // fingertip sphere radius, metres
+  std::array<double, 2> joint_radius{};  // PIP and DIP joint sphere radii, metres
+  double end_fy = 0, end_cy = 0;  // the pinhole `end` was chosen with (calibrated fy, cy)
 
   /// Bilinear lookups at (a, b) (clamped to the grid). Laser returns false on a miss.
   bool LaserAt(double a, double b, Eigen::Vector3f& p) const;
   Eigen::Vector3f TipAt(double a, double b) const;
   /// The fingertip centre with DIP free (fingers), zero abduction, camera frame.
   Eigen::Vector3d TipAtDip(double a, double b, double dip) const;
+  /// The silhouette's end sphere (see `end`): bilinear in the table (DIP = 0.84 b), or from the
+  /// planar chain with DIP free. Zero abduction, camera frame; w = radius.
+  Eigen::Vector4d EndAt(double a, double b) const;
+  Eigen::Vector4d EndAtDip(double a, double b, double dip) const;
 };
 
 /// Options for building the models.
@@ -128,7 +139,7 @@ struct IkOptions {
                                       // agree within this fraction (LED depth is coarse)
   double las_outlier_m = 0.01;      // E_las is truncated beyond this (a wrongly assigned blob)
   double miss_penalty = 9.0;        // energy when the model meets the laser but none was seen
-  double lambda_coupling = 0.5;     // prior toward the natural-flex coupling (the FK model),
+  double lambda_coupling = 0.25;    // prior toward the natural-flex coupling (the FK model),
                                     // per (10 deg)^2 of MCP - 0.54 PIP: resolves the MCP / PIP
                                     // trade-off the laser leaves open when no fingertip is seen
   double coarse_step_rad = 7.5 * M_PI / 180.0;  // coarse grid (the thesis' brute force, coarser)
@@ -145,6 +156,10 @@ struct IkOptions {
   // With DIP free, the fingertip image point is met by two poses (mildly flexed, or curled back
   // nearer the camera); a prior per (100 deg)^2 of PIP + DIP prefers the less curled one.
   double lambda_curl = 1.5;
+  // Region ends are matched with the model's silhouette end (FingerModel::end: the PIP knuckle
+  // of a curled finger); false: always with its fingertip sphere (the knuckle end of a curled
+  // finger then reads as a far less curled finger, or goes unexplained).
+  bool end_at_knuckle = true;
   void Check() const;
 };
 
@@ -153,8 +168,9 @@ struct IkOptions {
 /// `tips` are fingertip candidates (u, v in undistorted pixels, coarse LED distance in metres;
 /// any digit): E_led uses the one nearest to the model's fingertip among those whose LED
 /// distance agrees with the model's (the LED image does not say whose fingertip a peak is);
-/// a distance < 0 marks a region end at LED distance -z: the upper edge of the fingertip's
-/// silhouette, compared with the top of the model's fingertip sphere in the image; the LED depth
+/// a distance < 0 marks a region end at LED distance -z: the upper edge of the finger's
+/// silhouette, compared with the top of the model's end sphere in the image (FingerModel::end:
+/// the fingertip of a straight finger, the PIP knuckle of a curled one); the LED depth
 /// at a grazing silhouette reads 10-60 % too far, so its check is a one-sided band
 /// (IkOptions::end_depth_min .. end_depth_max).
 DigitAngleEstimate SolveIk(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
