@@ -191,6 +191,44 @@ TEST(Touch, GapToACurvedSurfaceIsMeasuredToItsNearestPoint) {
   EXPECT_GT(std::abs(map.distance(u, v) - 0.003f), 0.002f);
 }
 
+// Why each pixel is or is not in the touch map: measured on the tangent plane, off it (the
+// plane would be extrapolated: a surface seen steeply), or with no surface behind it.
+TEST(Touch, TheTouchMapSaysWhyAPixelIsNotInIt) {
+  fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
+  const int u = 30, v = 20;
+  TouchOptions o;
+  o.min_consistent_neighbours = 0;
+  VertexMap fg(kSmall.width, kSmall.height);
+  fg.fill(Eigen::Vector3f::Zero());
+  Image<float> z(kSmall.width, kSmall.height, 0.0f);
+  z(u, v) = 1.0f - 0.008f;
+  fg(u, v) = bg.vertices(u, v) * z(u, v);
+  TouchMap map;
+  ComputeTouchMap(fg, z, bg, o, map);
+  EXPECT_NEAR(map.distance(u, v), 0.008f, 1e-4f);  // the tangent plane
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kTouch));
+  EXPECT_EQ(map.touch(u, v), 1);
+  EXPECT_EQ(map.reason(0, 0), static_cast<uint8_t>(TouchPixel::kNoForeground));
+  // Normals nearly along the image plane: the foot point lies 8 mm from the vertex.
+  fusion::ModelMaps steep = bg;
+  for (int y = 0; y < kSmall.height; ++y)
+    for (int x = 0; x < kSmall.width; ++x)
+      steep.normals(x, y) = Eigen::Vector3f(1, 0, 0.05f).normalized();
+  ComputeTouchMap(fg, z, steep, o, map);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kOffTangent));
+  EXPECT_EQ(map.touch(u, v), 0);
+  // 2 cm up: measured, too far.
+  z(u, v) = 1.0f - 0.02f;
+  fg(u, v) = bg.vertices(u, v) * z(u, v);
+  ComputeTouchMap(fg, z, bg, o, map);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kTooFar));
+  // No surface behind the point: not measured.
+  bg.depth(u, v) = 0;
+  ComputeTouchMap(fg, z, bg, o, map);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kNoBackground));
+  EXPECT_EQ(map.touch(u, v), 0);
+}
+
 TEST(Touch, ContactPatchesBecomeCandidates) {
   const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
   TouchOptions o;

@@ -17,6 +17,7 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
            "ComputeTouchMap: foreground ", w, "x", h, " and background ",
            background.depth.width(), "x", background.depth.height(), " differ in size");
   map.touch.resize(w, h);
+  map.reason.resize(w, h);
   map.distance.resize(w, h);
   map.surface_point.resize(w, h);
   map.surface_normal.resize(w, h);
@@ -25,11 +26,15 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
     for (int x = 0; x < w; ++x) {
       map.touch(x, y) = 0;
       map.distance(x, y) = std::numeric_limits<float>::max();
+      uint8_t& why = map.reason(x, y);
       const float z = foreground_depth(x, y);
+      why = static_cast<uint8_t>(TouchPixel::kNoForeground);
+      if (!(z > 0)) continue;
       // The surface must be in the model behind the point too: where the background has a
-      // hole (never seen, or only behind the user), a nearby vertex's tangent plane would be
-      // extrapolated across it.
-      if (!(z > 0) || !(background.depth(x, y) > 0)) continue;
+      // hole (never seen, or only behind the user) the point is often a flying pixel beside a
+      // silhouette of the scene, near a surface it does not touch.
+      why = static_cast<uint8_t>(TouchPixel::kNoBackground);
+      if (!(background.depth(x, y) > 0)) continue;
       // Flying-pixel test: enough foreground neighbours at a consistent depth.
       int consistent = 0;
       const int nx[4] = {x - 1, x + 1, x, x}, ny[4] = {y, y, y - 1, y + 1};
@@ -37,6 +42,7 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
         if (nx[k] >= 0 && ny[k] >= 0 && nx[k] < w && ny[k] < h &&
             std::abs(foreground_depth(nx[k], ny[k]) - z) < options.neighbour_depth_m)
           ++consistent;
+      why = static_cast<uint8_t>(TouchPixel::kFlyer);
       if (consistent < options.min_consistent_neighbours) continue;
       // The background vertex nearest to the foreground point (the background raycast sees
       // through the user, so the surface under a fingertip is there even where the finger
@@ -54,19 +60,25 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
             by = v;
           }
         }
+      why = static_cast<uint8_t>(TouchPixel::kNoSurface);
       if (bx < 0) continue;
-      // Distance to the tangent plane there (the vertex grid is a few mm coarse).
+      // Distance to the tangent plane there (the vertex grid is a few mm coarse). The foot point
+      // must lie near the vertex, else the plane is extrapolated too far. (Measuring such points
+      // to the vertex itself instead found the last missed curved contact but let hovering
+      // hands through: foreground points near steep surfaces are mostly not fingertips; see
+      // docs/interaction.md.)
+      const Eigen::Vector3f& vertex = background.vertices(bx, by);
       const Eigen::Vector3f& n = background.normals(bx, by);
-      const float signed_gap = n.dot(p - background.vertices(bx, by));
+      const float signed_gap = n.dot(p - vertex);
+      const Eigen::Vector3f foot = p - signed_gap * n;
+      why = static_cast<uint8_t>(TouchPixel::kOffTangent);
+      if ((foot - vertex).norm() > options.max_tangent_offset_m) continue;
       const float gap = std::abs(signed_gap);
-      // The foot point must lie near the vertex (the grid is a few mm coarse), else the plane
-      // is extrapolated too far.
-      if ((p - signed_gap * n - background.vertices(bx, by)).norm() > options.max_tangent_offset_m)
-        continue;
+      map.surface_point(x, y) = foot;
       map.distance(x, y) = gap;
-      map.surface_point(x, y) = p - signed_gap * n;
       map.surface_normal(x, y) = n;
       map.touch(x, y) = gap < options.contact_distance_m ? 1 : 0;
+      why = static_cast<uint8_t>(map.touch(x, y) ? TouchPixel::kTouch : TouchPixel::kTooFar);
     }
   });
 }

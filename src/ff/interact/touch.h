@@ -23,8 +23,21 @@
 
 namespace ff::interact {
 
+/// Why a pixel is or is not in the touch map (TouchMap::reason).
+enum class TouchPixel : uint8_t {
+  kTouch = 0,       // in the touch map
+  kNoForeground,    // no foreground point here
+  kNoBackground,    // the background raycast has no surface behind it
+  kFlyer,           // too few foreground neighbours at a consistent depth (flying pixel)
+  kNoSurface,       // no background vertex within surface_search_px
+  kOffTangent,      // the foot point lies too far from the nearest vertex (max_tangent_offset_m)
+  kTooFar,          // farther than contact_distance_m from the surface
+};
+constexpr int kNumTouchPixelKinds = 7;
+
 /// The touch map of one frame (at the gap map's resolution).
 struct TouchMap {
+  Image<uint8_t> reason;                  // a TouchPixel per pixel
   Image<uint8_t> touch;                   // 1 = foreground point within contact distance
   Image<float> distance;                  // its distance to the background surface, m
                                           // (a large value where none / a flyer)
@@ -65,7 +78,8 @@ struct TouchScratch {
 /// nearest to the foreground point within options.surface_search_px pixels, and the distance
 /// to its tangent plane (so a fingertip on a curved or oblique surface reads its true gap, not
 /// the height above the point seen through it; surface_search_px = 0 takes the vertex on the
-/// same ray, Listing 5 as printed).
+/// same ray, Listing 5 as printed). The background must have a surface behind the point, and
+/// the foot point must lie within options.max_tangent_offset_m of the vertex.
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
                      const TouchOptions& options, TouchMap& map);

@@ -1,6 +1,7 @@
 #include "ff/interact/touch_eval.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -185,6 +186,27 @@ double ForegroundIou(const InteractionPipeline& p, const Frame& frame, uint16_t 
   return MaskIou(mask, gt);
 }
 
+// Why the measured pixels within 2 cm of the true contact are or are not in the touch map (a
+// count per TouchPixel kind): what a missed touch lacked.
+nlohmann::json TipPixelKinds(const InteractionPipeline& p, const Eigen::Vector3f& contact) {
+  const TouchMap& map = p.touch_map_details();
+  const VertexMap& live = p.measurement().vertices[p.base_level()];
+  if (map.reason.width() != live.width() || map.reason.height() != live.height()) return {};
+  const Rigid3f wc = p.world_from_cam().cast<float>();
+  std::array<int, kNumTouchPixelKinds> n{};
+  for (int y = 0; y < live.height(); ++y)
+    for (int x = 0; x < live.width(); ++x) {
+      if (!(live(x, y).z() > 0) || (wc * live(x, y) - contact).squaredNorm() > 4e-4f) continue;
+      ++n[std::min<int>(map.reason(x, y), kNumTouchPixelKinds - 1)];
+    }
+  static const char* kNames[kNumTouchPixelKinds] = {
+      "touch", "no_foreground", "no_background", "flyer", "no_surface", "off_tangent", "too_far"};
+  nlohmann::json j;
+  for (int k = 0; k < kNumTouchPixelKinds; ++k)
+    if (n[k] > 0) j[kNames[k]] = n[k];
+  return j;
+}
+
 SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& options,
                           const std::string& out_dir, nlohmann::json& frames_json) {
   sim::SimSource source(seq.sim);
@@ -275,6 +297,7 @@ SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& opti
     fj["patches"] = {{"patches", td.patches}, {"too_far", td.too_far},
                      {"no_component", td.no_component}, {"too_wide", td.too_wide},
                      {"centred", td.centred}};
+    if (touching && r.segmenting) fj["tip_pixels"] = TipPixelKinds(pipeline, gt_point);
     frames_json.push_back(fj);
     if (options.overlay_every > 0 && (n - 1) % options.overlay_every == 0) {
       RenderInteractionOverlay(pipeline, r, overlay);
