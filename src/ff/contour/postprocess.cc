@@ -112,10 +112,11 @@ bool FillGaps(std::vector<float>& depth) {
 }
 
 void PostProcessContourDepth(const Contour& contour, const PostProcessOptions& options,
-                             std::vector<float>& depth) {
+                             std::vector<float>& depth, std::vector<float>* before_smoothing) {
   options.Check();
   InvalidateAlongScanline(contour, options.max_normal_angle_deg, depth);
   InvalidateOutliers(options.max_outlier_m, options.outlier_neighbours, depth);
+  if (before_smoothing) *before_smoothing = depth;
   SmoothAlongContour(options.smooth_window, depth);
   if (options.fill) FillGaps(depth);
 }

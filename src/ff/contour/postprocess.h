@@ -38,8 +38,10 @@ void SmoothAlongContour(int window, std::vector<float>& depth);
 /// closed contour. Returns false (depth unchanged) when no point is valid.
 bool FillGaps(std::vector<float>& depth);
 
-/// All four rules in order.
+/// All four rules in order. `before_smoothing`, if given, receives the depths after the two
+/// invalidation rules and before the smoothing (each point's own depth, NaN = none).
 void PostProcessContourDepth(const Contour& contour, const PostProcessOptions& options,
-                             std::vector<float>& depth);
+                             std::vector<float>& depth,
+                             std::vector<float>* before_smoothing = nullptr);
 
 }  // namespace ff::contour

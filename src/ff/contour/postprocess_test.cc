@@ -114,7 +114,20 @@ TEST(PostProcess, AllRulesTogether) {
   }
   depth[40] = 0.42f;
   PostProcessOptions o;
-  PostProcessContourDepth(c, o, depth);
+  // The depths before the smoothing are those of the two invalidation rules alone.
+  std::vector<float> expected = depth, before;
+  InvalidateAlongScanline(c, o.max_normal_angle_deg, expected);
+  InvalidateOutliers(o.max_outlier_m, o.outlier_neighbours, expected);
+  PostProcessContourDepth(c, o, depth, &before);
+  ASSERT_EQ(before.size(), expected.size());
+  EXPECT_TRUE(std::isnan(before[40]));  // the outlier
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(expected[i])) {
+      EXPECT_TRUE(std::isnan(before[i])) << i;
+    } else {
+      EXPECT_EQ(before[i], expected[i]) << i;
+    }
+  }
   for (int i = 0; i < n; ++i) {
     ASSERT_FALSE(std::isnan(depth[i])) << i;
     EXPECT_NEAR(depth[i], 0.4f, 3e-4f) << i;

@@ -87,13 +87,7 @@ void RetroDepth::Pass(const std::vector<contour::Contour>& left,
       std::fill(o.depth_m.begin(), o.depth_m.end(), nan);
       o.raw_depth_m = o.depth_m;
     } else {
-      // contour::PostProcessContourDepth, keeping the depths before the smoothing.
-      const contour::PostProcessOptions& post = options_.post;
-      contour::InvalidateAlongScanline(o.contour, post.max_normal_angle_deg, o.depth_m);
-      contour::InvalidateOutliers(post.max_outlier_m, post.outlier_neighbours, o.depth_m);
-      o.raw_depth_m = o.depth_m;
-      contour::SmoothAlongContour(post.smooth_window, o.depth_m);
-      if (post.fill) contour::FillGaps(o.depth_m);
+      contour::PostProcessContourDepth(o.contour, options_.post, o.depth_m, &o.raw_depth_m);
     }
     o.points.resize(n);
     for (int i = 0; i < n; ++i) {
