@@ -217,6 +217,7 @@ TEST(Touch, TheTouchMapSaysWhyAPixelIsNotInIt) {
   ComputeTouchMap(fg, z, steep, o, map);
   EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kOffTangent));
   EXPECT_EQ(map.touch(u, v), 0);
+  EXPECT_STREQ(TouchPixelName(TouchPixel::kOffTangent), "off_tangent");
   // 2 cm up: measured, too far.
   z(u, v) = 1.0f - 0.02f;
   fg(u, v) = bg.vertices(u, v) * z(u, v);

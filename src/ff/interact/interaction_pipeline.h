@@ -64,9 +64,8 @@ class InteractionPipeline {
   /// This frame's foreground mask at ICP base resolution (1 = foreground).
   const Image<uint8_t>& foreground_mask() const { return mask_.mask; }
   const ForegroundMask& foreground_components() const { return mask_; }
-  const Image<uint8_t>& touch_map() const { return touch_map_.touch; }
-  /// The whole touch map: distances, foot points, normals and why each pixel is in it or not.
-  const TouchMap& touch_map_details() const { return touch_map_; }
+  /// This frame's touch map: distances, foot points, normals and why each pixel is in it or not.
+  const TouchMap& touch_map() const { return touch_map_; }
   /// What became of this frame's contact patches (why each was or was not a candidate).
   const TouchDiagnostics& touch_diagnostics() const { return touch_scratch_.diagnostics; }
   /// The measurement pyramid of this frame (whole depth).

@@ -8,6 +8,19 @@
 
 namespace ff::interact {
 
+const char* TouchPixelName(TouchPixel kind) {
+  switch (kind) {
+    case TouchPixel::kTouch: return "touch";
+    case TouchPixel::kNoForeground: return "no_foreground";
+    case TouchPixel::kNoBackground: return "no_background";
+    case TouchPixel::kFlyer: return "flyer";
+    case TouchPixel::kNoSurface: return "no_surface";
+    case TouchPixel::kOffTangent: return "off_tangent";
+    case TouchPixel::kTooFar: return "too_far";
+  }
+  return "unknown";
+}
+
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
                      const TouchOptions& options, TouchMap& map) {

@@ -34,6 +34,8 @@ enum class TouchPixel : uint8_t {
   kTooFar,          // farther than contact_distance_m from the surface
 };
 constexpr int kNumTouchPixelKinds = 7;
+/// "touch", "no_foreground", ... (the enumerator's name in snake case).
+const char* TouchPixelName(TouchPixel kind);
 
 /// The touch map of one frame (at the gap map's resolution).
 struct TouchMap {

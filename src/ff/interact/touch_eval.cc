@@ -189,7 +189,7 @@ double ForegroundIou(const InteractionPipeline& p, const Frame& frame, uint16_t 
 // Why the measured pixels within 2 cm of the true contact are or are not in the touch map (a
 // count per TouchPixel kind): what a missed touch lacked.
 nlohmann::json TipPixelKinds(const InteractionPipeline& p, const Eigen::Vector3f& contact) {
-  const TouchMap& map = p.touch_map_details();
+  const TouchMap& map = p.touch_map();
   const VertexMap& live = p.measurement().vertices[p.base_level()];
   if (map.reason.width() != live.width() || map.reason.height() != live.height()) return {};
   const Rigid3f wc = p.world_from_cam().cast<float>();
@@ -199,11 +199,9 @@ nlohmann::json TipPixelKinds(const InteractionPipeline& p, const Eigen::Vector3f
       if (!(live(x, y).z() > 0) || (wc * live(x, y) - contact).squaredNorm() > 4e-4f) continue;
       ++n[std::min<int>(map.reason(x, y), kNumTouchPixelKinds - 1)];
     }
-  static const char* kNames[kNumTouchPixelKinds] = {
-      "touch", "no_foreground", "no_background", "flyer", "no_surface", "off_tangent", "too_far"};
   nlohmann::json j;
   for (int k = 0; k < kNumTouchPixelKinds; ++k)
-    if (n[k] > 0) j[kNames[k]] = n[k];
+    if (n[k] > 0) j[TouchPixelName(static_cast<TouchPixel>(k))] = n[k];
   return j;
 }
 
