@@ -18,6 +18,9 @@
 #include "ff/interact/segmentation.h"
 #include "ff/interact/touch.h"
 #include "ff/interact/touch_eval.h"
+#include "ff/sim/hand.h"
+#include "ff/sim/raycast.h"
+#include "ff/sim/scene.h"
 #include "ff/sim/sim_source.h"
 
 namespace ff::interact {
@@ -230,6 +233,71 @@ TEST(Touch, TheTouchMapSaysWhyAPixelIsNotInIt) {
   EXPECT_EQ(map.touch(u, v), 0);
 }
 
+// A surface seen steeply (60 deg from the view axis) by one camera: the projective TSDF reads
+// twice the true gap along the ray, the raycast's vertices lie far apart; the volume's distance
+// (TSDF over its gradient) is the perpendicular gap, and the touch map falls back to it where
+// the nearest vertex's tangent plane cannot be used.
+TEST(Touch, SteepSurfacesAreMeasuredInTheVolume) {
+  const double tilt = 60.0 * M_PI / 180.0;
+  const Eigen::Vector3d n_d(std::sin(tilt), 0, -std::cos(tilt));  // facing the camera, tilted
+  const Eigen::Vector3d c_d(0, 0, 1.0);
+  fusion::testing::AnalyticScene scene;
+  scene.planes.push_back({n_d, n_d.dot(c_d)});
+  const Intrinsics k(300, 300, 79.5, 59.5, 160, 120);
+  fusion::IntegrationOptions io;
+  fusion::TsdfVolume volume(Eigen::Vector3i::Constant(64), 0.008f, Eigen::Vector3f(-0.256f, -0.256f, 0.75f));
+  const Rigid3d pose = Rigid3d::Identity();
+  for (int f = 0; f < 3; ++f)
+    fusion::IntegrateDepth(scene.RenderDepth(k, pose), k, pose, 2.0f, io, volume);
+  const Eigen::Vector3f n = n_d.cast<float>(), c = c_d.cast<float>();
+  for (const float gap : {0.003f, 0.006f, 0.010f}) {
+    const Eigen::Vector3f p = c + gap * n;  // n faces the camera
+    float d = 0, raw = 0;
+    Eigen::Vector3f normal;
+    ASSERT_TRUE(VolumeSurfaceDistance(volume, p, d, normal)) << gap;
+    EXPECT_NEAR(d, gap, 0.001f) << gap;
+    EXPECT_GT(normal.dot(n), 0.99f) << gap;
+    ASSERT_TRUE(volume.SampleTrilinear(p, raw));
+    EXPECT_GT(raw * io.truncation_m, 1.6f * gap) << "the projective TSDF alone, along the ray";
+  }
+  // Beyond the truncation band, and in unobserved space, there is no distance.
+  float d = 0;
+  Eigen::Vector3f normal;
+  EXPECT_FALSE(VolumeSurfaceDistance(volume, c + 0.05f * n, d, normal));
+  EXPECT_FALSE(VolumeSurfaceDistance(volume, c - 0.08f * n, d, normal));
+
+  // The touch map: a foreground point 4 mm off the surface whose nearest vertex's normal lies
+  // nearly in the image plane (foot point far from the vertex: off the tangent plane).
+  fusion::ModelMaps bg = PlaneModel(kSmall, 1.01f);
+  for (int y = 0; y < kSmall.height; ++y)
+    for (int x = 0; x < kSmall.width; ++x) bg.normals(x, y) = Eigen::Vector3f(1, 0, 0.05f).normalized();
+  const Eigen::Vector3f p = c + 0.004f * n;
+  const int u = static_cast<int>(std::lround(kSmall.fx * p.x() / p.z() + kSmall.cx));
+  const int v = static_cast<int>(std::lround(kSmall.fy * p.y() / p.z() + kSmall.cy));
+  VertexMap fg(kSmall.width, kSmall.height);
+  fg.fill(Eigen::Vector3f::Zero());
+  Image<float> z(kSmall.width, kSmall.height, 0.0f);
+  fg(u, v) = p;
+  z(u, v) = p.z();
+  TouchOptions o;
+  o.min_consistent_neighbours = 0;
+  TouchMap map;
+  ComputeTouchMap(fg, z, bg, o, map);  // no volume: the raycast alone
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kOffTangent));
+  ComputeTouchMap(fg, z, bg, o, map, &volume);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kTouch));
+  EXPECT_NEAR(map.distance(u, v), 0.004f, 0.001f);
+  EXPECT_NEAR((map.surface_point(u, v) - c).norm(), 0.0f, 0.0015f);
+  // No background vertex behind the point either: the volume still measures it.
+  bg.depth(u, v) = 0;
+  ComputeTouchMap(fg, z, bg, o, map, &volume);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kTouch));
+  // Switched off: the raycast's reason stands.
+  o.volume_distance_fallback = false;
+  ComputeTouchMap(fg, z, bg, o, map, &volume);
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kNoBackground));
+}
+
 TEST(Touch, ContactPatchesBecomeCandidates) {
   const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
   TouchOptions o;
@@ -345,6 +413,50 @@ TEST(Objects, RemovedObjectIsCutOutOfTheReference) {
   std::vector<uint8_t> none;
   EXPECT_EQ(ChangedVoxels(ref, ref, 0.15f, none), 0);
   EXPECT_FALSE(CutOutObject(ref, none, 2, 100, object, voxels, centroid));
+}
+
+// The built-in touch scripts place the index fingertip over one surface (the desk top, or the
+// teapot's spherical body); wherever the fingertip comes within 3 mm of the scene, that must be
+// the scripted surface, not another part of the scene (a teapot's handle or spout next to the
+// contact would put the finger inside a solid and the episode's ground truth with it).
+TEST(TouchEval, BuiltinScriptsTouchOnlyTheirSurface) {
+  const sim::Scene desk = sim::BuiltinScene("desk");
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double radius = 0;
+  for (const sim::SceneObject& o : desk.objects())
+    if (o.name == "teapot" && !o.spheres.empty()) {
+      centre = o.world_from_object * o.spheres[0].head<3>().cast<double>();
+      radius = o.spheres[0][3];
+    }
+  ASSERT_GT(radius, 0);
+  sim::SceneTracer tracer(desk);
+  for (const TouchSequence& s : BuiltinTouchSequences()) {
+    ASSERT_TRUE(s.sim.hand_sequence.has_value()) << s.name;
+    const sim::HandSequence& seq = *s.sim.hand_sequence;
+    int near = 0, elsewhere = 0;
+    double worst_gap = 0;
+    for (double t = 0; t <= seq.duration(); t += 1.0 / 30) {
+      const sim::HandJoints j = sim::ForwardKinematics(seq.shape, seq.PoseAt(t));
+      const double r = sim::FingertipRadius(seq.shape, sim::kIndex);
+      const int tip = sim::FingerChain(sim::kIndex).back();
+      const Eigen::Vector3d c =
+          j.fingertips()[sim::kIndex] + r * (j.world_from_joint[tip].rotation() * Eigen::Vector3d::UnitZ());
+      Eigen::Vector3d closest;
+      const double d = tracer.ClosestSceneSurfacePoint(c, &closest, 0.1) - r;
+      if (d > 0.003) continue;
+      ++near;
+      // Off the scripted surface by more than 1 mm: another object (or another part of it).
+      const double off = s.surface == "curved" ? std::abs((closest - centre).norm() - radius)
+                                               : std::abs(closest.z() - 0.75);
+      if (off > 0.001) {
+        ++elsewhere;
+        worst_gap = std::max(worst_gap, off);
+      }
+    }
+    EXPECT_GT(near, 30) << s.name << ": the script must touch its surface";
+    EXPECT_EQ(elsewhere, 0) << s.name << ": the fingertip meets another surface (" << 1000 * worst_gap
+                            << " mm off the scripted one)";
+  }
 }
 
 TEST(InteractionOptions, RejectNonsense) {

@@ -208,7 +208,7 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
       for (int x = 0; x < fgv.width(); ++x)
         fg_z(x, y) = use_volume ? foreground_.model_world().depth(x, y)
                                 : (fg_world_(x, y).isZero() ? 0.f : live(x, y).z());
-    ComputeTouchMap(fgv, fg_z, model_, options_.touch, touch_map_);
+    ComputeTouchMap(fgv, fg_z, model_, options_.touch, touch_map_, &volume_);
     ExtractTouchCandidates(touch_map_, fg_z, mask_, fg_world_, pyramid_.intrinsics[base],
                            options_.touch,
                            static_cast<float>(1 << base), result.candidates, touch_scratch_);

@@ -58,6 +58,15 @@ struct TouchOptions {
   // 320x240 is ~14 mm at 0.9 m, more than a fingertip's radius.
   int surface_search_px = 4;
   float max_tangent_offset_m = 0.005f;  // the foot point within this of the nearest vertex
+  // Where the raycast gives no usable vertex (a hole behind the point, none within the search,
+  // or the foot point off the nearest vertex's tangent plane: a surface seen so steeply that
+  // its vertices lie far apart), measure the gap in the background volume itself: the TSDF at
+  // the point over its gradient's length (the perpendicular distance to the zero crossing, also
+  // for a projective TSDF seen obliquely), inside the truncation band only. Off: on the
+  // built-in curved sequences it changes no detection (once their scripts kept the finger out
+  // of the teapot's handle, the pixels it would measure were few), and it has not been shown
+  // to keep hovering hands out.
+  bool volume_distance_fallback = false;
   // The background raycast keeps surfaces next to unobserved voxels (RaycastOptions::
   // nearest_fallback): without it a teapot's side seen steeply is a hole in the background, and
   // a finger touching it cannot be found.

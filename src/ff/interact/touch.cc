@@ -21,9 +21,73 @@ const char* TouchPixelName(TouchPixel kind) {
   return "unknown";
 }
 
+namespace {
+
+// The TSDF's value and gradient at p (both in units of the truncation distance, per metre for
+// the gradient). Differences one voxel either side; a side whose sample is clamped (beyond the
+// truncation band, which is narrower across a surface seen obliquely) or unobserved gives way to
+// the one-sided difference of the other.
+bool TsdfAndGradient(const fusion::TsdfVolume& volume, const Eigen::Vector3f& p, float& f,
+                     Eigen::Vector3f& g) {
+  if (!volume.SampleTrilinear(p, f) || !(std::abs(f) < 0.95f)) return false;
+  const float h = volume.voxel_size();
+  for (int a = 0; a < 3; ++a) {
+    Eigen::Vector3f e = Eigen::Vector3f::Zero();
+    e[a] = h;
+    float f1 = 0, f0 = 0;
+    const bool ok1 = volume.SampleTrilinear(p + e, f1) && std::abs(f1) < 0.99f;
+    const bool ok0 = volume.SampleTrilinear(p - e, f0) && std::abs(f0) < 0.99f;
+    if (ok1 && ok0) {
+      g[a] = (f1 - f0) / (2 * h);
+    } else if (ok1 || ok0) {
+      g[a] = ok1 ? (f1 - f) / h : (f - f0) / h;
+    } else {
+      return false;
+    }
+  }
+  return g.norm() > 1e-6f;
+}
+
+}  // namespace
+
+bool VolumeSurfaceDistance(const fusion::TsdfVolume& volume, const Eigen::Vector3f& p,
+                           float& signed_distance_m, Eigen::Vector3f& normal) {
+  // Newton steps to the zero crossing along the gradient: far from the surface the band's
+  // clamping flattens and bends the gradient and the first step falls short or overshoots; the
+  // next ones, nearer the crossing, correct it, and the crossing's own normal gives the gap.
+  float f = 0;
+  Eigen::Vector3f g;
+  if (!TsdfAndGradient(volume, p, f, g)) return false;
+  const float sign = f >= 0 ? 1.0f : -1.0f;
+  Eigen::Vector3f q = p;
+  normal = g.normalized();
+  for (int it = 0; it < 4 && std::abs(f) >= 1e-3f; ++it) {
+    // A step that lands outside the band or next to unobserved voxels (an overshoot behind a
+    // steep surface) is halved until it does not.
+    Eigen::Vector3f step = (f / g.squaredNorm()) * g;
+    bool moved = false;
+    for (int halving = 0; halving < 4 && !moved; ++halving, step *= 0.5f) {
+      float f_next = 0;
+      Eigen::Vector3f g_next;
+      if (TsdfAndGradient(volume, q - step, f_next, g_next)) {
+        q -= step;
+        f = f_next;
+        g = g_next;
+        moved = true;
+      }
+    }
+    if (!moved) break;
+    normal = g.normalized();
+  }
+  if (!(std::abs(f) < 0.05f)) return false;  // no crossing reached
+  // The gap to the tangent plane at the crossing: the path there need not be perpendicular.
+  signed_distance_m = sign * std::abs(normal.dot(p - q));
+  return true;
+}
+
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
-                     const TouchOptions& options, TouchMap& map) {
+                     const TouchOptions& options, TouchMap& map, const fusion::TsdfVolume* volume) {
   const int w = foreground_world.width(), h = foreground_world.height();
   FF_CHECK(background.depth.width() == w && background.depth.height() == h &&
                foreground_depth.width() == w && foreground_depth.height() == h,
@@ -35,6 +99,7 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
   map.surface_point.resize(w, h);
   map.surface_normal.resize(w, h);
   const int r = options.surface_search_px;
+  const bool use_volume = volume != nullptr && options.volume_distance_fallback;
   ParallelFor(0, h, [&](int y) {
     for (int x = 0; x < w; ++x) {
       map.touch(x, y) = 0;
@@ -46,8 +111,6 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
       // The surface must be in the model behind the point too: where the background has a
       // hole (never seen, or only behind the user) the point is often a flying pixel beside a
       // silhouette of the scene, near a surface it does not touch.
-      why = static_cast<uint8_t>(TouchPixel::kNoBackground);
-      if (!(background.depth(x, y) > 0)) continue;
       // Flying-pixel test: enough foreground neighbours at a consistent depth.
       int consistent = 0;
       const int nx[4] = {x - 1, x + 1, x, x}, ny[4] = {y, y, y - 1, y + 1};
@@ -55,6 +118,11 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
         if (nx[k] >= 0 && ny[k] >= 0 && nx[k] < w && ny[k] < h &&
             std::abs(foreground_depth(nx[k], ny[k]) - z) < options.neighbour_depth_m)
           ++consistent;
+      const bool have_background = background.depth(x, y) > 0;
+      if (!have_background && !use_volume) {
+        why = static_cast<uint8_t>(TouchPixel::kNoBackground);
+        continue;
+      }
       why = static_cast<uint8_t>(TouchPixel::kFlyer);
       if (consistent < options.min_consistent_neighbours) continue;
       // The background vertex nearest to the foreground point (the background raycast sees
@@ -63,7 +131,7 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
       const Eigen::Vector3f p = foreground_world(x, y);
       float best = std::numeric_limits<float>::max();
       int bx = -1, by = -1;
-      for (int v = std::max(0, y - r); v <= std::min(h - 1, y + r); ++v)
+      for (int v = std::max(0, y - r); v <= std::min(h - 1, y + r) && have_background; ++v)
         for (int u = std::max(0, x - r); u <= std::min(w - 1, x + r); ++u) {
           if (!(background.depth(u, v) > 0)) continue;
           const float d2 = (background.vertices(u, v) - p).squaredNorm();
@@ -73,19 +141,28 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
             by = v;
           }
         }
-      why = static_cast<uint8_t>(TouchPixel::kNoSurface);
-      if (bx < 0) continue;
       // Distance to the tangent plane there (the vertex grid is a few mm coarse). The foot point
       // must lie near the vertex, else the plane is extrapolated too far. (Measuring such points
       // to the vertex itself instead found the last missed curved contact but let hovering
       // hands through: foreground points near steep surfaces are mostly not fingertips; see
       // docs/interaction.md.)
-      const Eigen::Vector3f& vertex = background.vertices(bx, by);
-      const Eigen::Vector3f& n = background.normals(bx, by);
-      const float signed_gap = n.dot(p - vertex);
+      float signed_gap = 0;
+      Eigen::Vector3f n = Eigen::Vector3f::Zero();
+      TouchPixel vertex_failure = !have_background ? TouchPixel::kNoBackground
+                                  : bx < 0         ? TouchPixel::kNoSurface
+                                                   : TouchPixel::kTouch;
+      if (bx >= 0) {
+        const Eigen::Vector3f& vertex = background.vertices(bx, by);
+        n = background.normals(bx, by);
+        signed_gap = n.dot(p - vertex);
+        if ((p - signed_gap * n - vertex).norm() > options.max_tangent_offset_m)
+          vertex_failure = TouchPixel::kOffTangent;
+      }
+      why = static_cast<uint8_t>(vertex_failure);
+      if (vertex_failure != TouchPixel::kTouch &&
+          !(use_volume && VolumeSurfaceDistance(*volume, p, signed_gap, n)))
+        continue;
       const Eigen::Vector3f foot = p - signed_gap * n;
-      why = static_cast<uint8_t>(TouchPixel::kOffTangent);
-      if ((foot - vertex).norm() > options.max_tangent_offset_m) continue;
       const float gap = std::abs(signed_gap);
       map.surface_point(x, y) = foot;
       map.distance(x, y) = gap;

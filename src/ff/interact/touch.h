@@ -17,6 +17,7 @@
 #include "ff/core/image.h"
 #include "ff/core/intrinsics.h"
 #include "ff/fusion/raycast.h"
+#include "ff/fusion/tsdf_volume.h"
 #include "ff/input/touch_tracker.h"
 #include "ff/interact/options.h"
 #include "ff/interact/segmentation.h"
@@ -81,10 +82,22 @@ struct TouchScratch {
 /// to its tangent plane (so a fingertip on a curved or oblique surface reads its true gap, not
 /// the height above the point seen through it; surface_search_px = 0 takes the vertex on the
 /// same ray, Listing 5 as printed). The background must have a surface behind the point, and
-/// the foot point must lie within options.max_tangent_offset_m of the vertex.
+/// the foot point must lie within options.max_tangent_offset_m of the vertex. Where it does not
+/// (or there is no vertex) and `volume` is given with options.volume_distance_fallback, the gap
+/// is the background TSDF at the point over its gradient's length; the reason then records why the raycast could not be used only if
+/// the volume cannot either.
 void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      ImageView<const float> foreground_depth, const fusion::ModelMaps& background,
-                     const TouchOptions& options, TouchMap& map);
+                     const TouchOptions& options, TouchMap& map,
+                     const fusion::TsdfVolume* volume = nullptr);
+
+/// The distance from `p` (world) to the zero crossing of `volume`'s TSDF (positive in front of
+/// the surface) and the surface normal there: Newton steps along the trilinear TSDF's gradient
+/// to the crossing, then the gap to its tangent plane (a projective TSDF seen obliquely reads
+/// the distance along the ray; this is the perpendicular one). False outside the truncation
+/// band (|tsdf| >= 0.95), next to unobserved voxels, or when no crossing is reached.
+bool VolumeSurfaceDistance(const fusion::TsdfVolume& volume, const Eigen::Vector3f& p,
+                           float& signed_distance_m, Eigen::Vector3f& normal);
 
 /// One candidate per touch-map component of at least min_contact_px pixels that lies at the
 /// narrow end of its foreground component (the fingertip test of TouchOptions, measured with

@@ -455,13 +455,16 @@ std::vector<TouchSequence> BuiltinTouchSequences(uint64_t seed) {
     surf.sphere = true;
     surf.centre = o.world_from_object * o.spheres[0].head<3>().cast<double>();
     surf.radius = o.spheres[0][3];
-    // Points on the upper side that faces the approaching finger (from -x) and the camera (-y).
+    // Points on the upper side that faces the approaching finger (from -x) and the camera (-y),
+    // clear of the handle (toward -x, yawed 0.4 rad: its azimuth is about -157 deg) and of the
+    // lid (3.5 cm in radius on top): an earlier curved_2 touched the lid's flat top and slid into
+    // the handle, the fingertip inside it (the TouchEval test checks the scripts).
     auto on = [&](double nx, double ny, double nz) {
       return (surf.centre + surf.radius * Vector3d(nx, ny, nz).normalized()).eval();
     };
     const std::vector<std::array<Vector3d, 3>> curved = {
         {on(-0.5, -0.4, 0.75), on(-0.2, -0.5, 0.85), on(-0.6, -0.1, 0.8)},
-        {on(-0.3, -0.2, 0.9), on(-0.65, -0.3, 0.65), on(-0.4, -0.55, 0.7)},
+        {on(-0.5, -0.3, 0.75), on(-0.25, -0.7, 0.65), on(-0.4, -0.55, 0.7)},
     };
     for (std::size_t i = 0; i < curved.size(); ++i) {
       TouchSequence s;
