@@ -69,6 +69,7 @@ void CellTable::Reset(const GridGeometry& geometry) {
   key_bits_ = 1;
   while (key_bits_ < 32 && (1u << key_bits_) < cells) ++key_bits_;
   spans_.assign(cells, Span{});
+  occupied_.assign(cells / 64 + 2, 0);
   n_ = 0;
 }
 
@@ -82,7 +83,10 @@ void CellTable::Reserve(int n) {
 
 void CellTable::Build(const uint32_t* cell_ids, int n) {
   // Empty the cells the previous build filled (their ids are still in keys_).
-  for (int s = 0; s < n_; ++s) spans_[keys_[s]] = Span{};
+  for (int s = 0; s < n_; ++s) {
+    spans_[keys_[s]] = Span{};
+    occupied_[keys_[s] >> 6] = 0;
+  }
   n_ = std::max(n, 0);
   keys_.resize(n_);
   order_.resize(n_);
@@ -93,6 +97,7 @@ void CellTable::Build(const uint32_t* cell_ids, int n) {
     Span& span = spans_[keys_[s]];
     if (s == 0 || keys_[s] != keys_[s - 1]) span.begin = static_cast<uint32_t>(s);
     span.end = static_cast<uint32_t>(s + 1);
+    occupied_[keys_[s] >> 6] |= uint64_t{1} << (keys_[s] & 63);
   }
 }
 

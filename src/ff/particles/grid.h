@@ -73,17 +73,22 @@ class CellTable {
   const uint32_t* sorted_cells() const { return keys_.data(); }
   const GridGeometry& geometry() const { return geometry_; }
 
-  /// Sorted slots [b, e) of the particles in the `count` consecutive cells from `first`;
-  /// b >= e when they are all empty. Branch-free: an empty cell is the span [max, 0), so the
-  /// run is the minimum begin and maximum end (consecutive cells hold consecutive slots).
+  /// Sorted slots [b, e) of the particles in the `count` (1 to 3) consecutive cells from
+  /// `first`; b >= e when they are all empty. The occupancy bits (one per cell, a table small
+  /// enough to stay in cache) say which cells hold particles, so only the first and the last
+  /// occupied cell's spans are read (consecutive cells hold consecutive slots).
   void Range(uint32_t first, int count, uint32_t& b, uint32_t& e) const {
-    b = UINT32_MAX;
-    e = 0;
-    for (int c = 0; c < count; ++c) {
-      const Span s = spans_[first + c];
-      b = std::min(b, s.begin);
-      e = std::max(e, s.end);
+    const uint32_t word = first >> 6, bit = first & 63;
+    uint64_t bits = occupied_[word] >> bit;
+    if (bit > 61) bits |= occupied_[word + 1] << (64 - bit);  // the cells straddle two words
+    bits &= (uint64_t{1} << count) - 1;
+    if (bits == 0) {
+      b = UINT32_MAX;
+      e = 0;
+      return;
     }
+    b = spans_[first + static_cast<uint32_t>(__builtin_ctzll(bits))].begin;
+    e = spans_[first + 63 - static_cast<uint32_t>(__builtin_clzll(bits))].end;
   }
 
  private:
@@ -94,6 +99,7 @@ class CellTable {
   int key_bits_ = 1;
   int n_ = 0;
   std::vector<Span> spans_;  // per cell
+  std::vector<uint64_t> occupied_;  // one bit per cell (and a spare word): the cell holds particles
   std::vector<uint32_t> keys_, order_, key_scratch_, order_scratch_;
 };
 
@@ -114,5 +120,27 @@ inline void ForEachNeighbourRun(const CellTable& table, float x, float y, float 
       if (b < e) run(b, e);
     }
 }
+
+/// The non-empty runs of ForEachNeighbourRun around cell (i, j, k), in the same order, kept so
+/// that particles sharing a cell (consecutive in a cell-sorted set) look the table up once.
+struct NeighbourRuns {
+  int count = 0;
+  uint32_t begin[9], end[9];
+  void Gather(const CellTable& table, int i, int j, int k) {
+    const GridGeometry& g = table.geometry();
+    const int k0 = std::max(k - 1, 0), k1 = std::min(k + 1, g.dims.z() - 1);
+    const int i0 = std::max(i - 1, 0), i1 = std::min(i + 1, g.dims.x() - 1);
+    const int j0 = std::max(j - 1, 0), j1 = std::min(j + 1, g.dims.y() - 1);
+    count = 0;
+    for (int ii = i0; ii <= i1; ++ii)
+      for (int jj = j0; jj <= j1; ++jj) {
+        uint32_t b, e;
+        table.Range(g.CellId(ii, jj, k0), k1 - k0 + 1, b, e);
+        begin[count] = b;
+        end[count] = e;
+        count += b < e;
+      }
+  }
+};
 
 }  // namespace ff::particles

@@ -3,7 +3,12 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <random>
+
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
 
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
@@ -92,12 +97,58 @@ constexpr float kFastSubsteps = 4;
 constexpr int kFastFraction = 32;
 
 // Sums the contact accelerations on particle i (position p, velocity v) from the n candidates
-// (X, Y, Z, velocities VX..). The particle itself, if among them, sits at distance 0 and is
-// skipped by the d2 > 0 test.
+// (X, Y, Z, velocities VX..; 32-byte aligned, n a multiple of 8, padded with far-away
+// dummies). The particle itself, if among them, sits at distance 0 and is skipped by the
+// d2 > 0 test. With AVX2, blocks of 8 lanes with per-lane sums (the candidates are few: those
+// in contact; an auto-vectorised loop would run them through its scalar remainder).
 inline void Accumulate(const float* X, const float* Y, const float* Z, const float* VX,
                        const float* VY, const float* VZ, int n, float px, float py, float pz,
                        float vx, float vy, float vz, const ContactParams& c, float& ax, float& ay,
                        float& az) {
+#ifdef __AVX2__
+  const __m256 ppx = _mm256_set1_ps(px), ppy = _mm256_set1_ps(py), ppz = _mm256_set1_ps(pz);
+  const __m256 pvx = _mm256_set1_ps(vx), pvy = _mm256_set1_ps(vy), pvz = _mm256_set1_ps(vz);
+  const __m256 diameter = _mm256_set1_ps(c.diameter), diameter2 = _mm256_set1_ps(c.diameter2);
+  const __m256 tiny = _mm256_set1_ps(1e-16f), one = _mm256_set1_ps(1.0f);
+  const __m256 spring = _mm256_set1_ps(c.spring), normal = _mm256_set1_ps(c.damping - c.shear);
+  const __m256 shear = _mm256_set1_ps(c.shear);
+  __m256 sx = _mm256_setzero_ps(), sy = _mm256_setzero_ps(), sz = _mm256_setzero_ps();
+  for (int j = 0; j < n; j += 8) {
+    const __m256 dx = _mm256_sub_ps(_mm256_load_ps(X + j), ppx);
+    const __m256 dy = _mm256_sub_ps(_mm256_load_ps(Y + j), ppy);
+    const __m256 dz = _mm256_sub_ps(_mm256_load_ps(Z + j), ppz);
+    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+    const __m256 touch = _mm256_and_ps(_mm256_cmp_ps(d2, diameter2, _CMP_LT_OQ),
+                                       _mm256_cmp_ps(d2, tiny, _CMP_GT_OQ));
+    // 1 / |d| where touching, else 0 (the masked lanes then add exact zeros).
+    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(one, _mm256_sqrt_ps(d2)));
+    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
+    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, diameter));
+    const __m256 rvx = _mm256_sub_ps(_mm256_load_ps(VX + j), pvx);  // v_j - v_i
+    const __m256 rvy = _mm256_sub_ps(_mm256_load_ps(VY + j), pvy);
+    const __m256 rvz = _mm256_sub_ps(_mm256_load_ps(VZ + j), pvz);
+    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
+    // spring + normal damping along n; shear on the tangential part (v - vn n).
+    const __m256 fn = _mm256_fmsub_ps(normal, vn, _mm256_mul_ps(spring, overlap));
+    const __m256 sh = _mm256_and_ps(touch, shear);
+    sx = _mm256_add_ps(sx, _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx)));
+    sy = _mm256_add_ps(sy, _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy)));
+    sz = _mm256_add_ps(sz, _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz)));
+  }
+  alignas(32) float lx[8], ly[8], lz[8];
+  _mm256_store_ps(lx, sx);
+  _mm256_store_ps(ly, sy);
+  _mm256_store_ps(lz, sz);
+  float tx = 0, ty = 0, tz = 0;
+  for (int l = 0; l < 8; ++l) {
+    tx += lx[l];
+    ty += ly[l];
+    tz += lz[l];
+  }
+  ax += tx;
+  ay += ty;
+  az += tz;
+#else
   float sx = 0, sy = 0, sz = 0;
 #pragma omp simd reduction(+ : sx, sy, sz) aligned(X, Y, Z, VX, VY, VZ : 32)
   for (int j = 0; j < n; ++j) {
@@ -119,6 +170,7 @@ inline void Accumulate(const float* X, const float* Y, const float* Z, const flo
   ax += sx;
   ay += sy;
   az += sz;
+#endif
 }
 
 // A wall on one axis: penetration pen > 0 (radius minus distance to the wall), `a` the axis
@@ -149,6 +201,75 @@ inline Eigen::Vector3f PairAccel(float px, float py, float pz, float vx, float v
   return {fn * nx + c.shear * rvx, fn * ny + c.shear * rvy, fn * nz + c.shear * rvz};
 }
 
+#ifdef __AVX2__
+// Left-packing permutations: lanes[m] lists the set lanes of the 8-bit mask m first.
+struct PackTable {
+  alignas(32) uint32_t lanes[256][8] = {};
+  constexpr PackTable() {
+    for (int m = 0; m < 256; ++m) {
+      int c = 0;
+      for (int l = 0; l < 8; ++l)
+        if (m >> l & 1) lanes[m][c++] = static_cast<uint32_t>(l);
+    }
+  }
+};
+constexpr PackTable kPack;
+#endif
+
+// Appends to out, from `count` on and in slot order, every slot j in [b, e) of the set (SX, SY,
+// SZ) with |p_j - p|^2 < cut2, j != self and !(skip && skip[j]); writes are clamped to
+// position `limit` (past it the slots are only counted), and out must have room for limit + 8
+// entries: the vector path stores 8 slots at a time and keeps the first `kept` of them.
+inline void FilterRun(const float* SX, const float* SY, const float* SZ, uint32_t b, uint32_t e,
+                      float px, float py, float pz, float cut2, uint32_t self, const uint8_t* skip,
+                      uint32_t* out, uint32_t& count, uint32_t limit) {
+#ifdef __AVX2__
+  const __m256 vx = _mm256_set1_ps(px), vy = _mm256_set1_ps(py), vz = _mm256_set1_ps(pz);
+  const __m256 vc = _mm256_set1_ps(cut2);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  for (uint32_t j = b; j < e; j += 8) {
+    const uint32_t left = e - j;
+    __m256 x, y, z;
+    uint32_t valid = 0xffu;
+    if (left >= 8) {
+      x = _mm256_loadu_ps(SX + j);
+      y = _mm256_loadu_ps(SY + j);
+      z = _mm256_loadu_ps(SZ + j);
+    } else {  // the tail: masked loads read nothing past e
+      const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(left)), lane);
+      x = _mm256_maskload_ps(SX + j, m);
+      y = _mm256_maskload_ps(SY + j, m);
+      z = _mm256_maskload_ps(SZ + j, m);
+      valid = (1u << left) - 1;
+    }
+    const __m256 dx = _mm256_sub_ps(x, vx), dy = _mm256_sub_ps(y, vy), dz = _mm256_sub_ps(z, vz);
+    // (dx dx + dy dy) + dz dz with the contractions the scalar form compiles to.
+    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+    uint32_t keep = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
+    if (self - j < 8) keep &= ~(1u << (self - j));
+    if (skip)
+      for (uint32_t t = keep; t != 0; t &= t - 1) {
+        const int l = __builtin_ctz(t);
+        if (skip[j + l]) keep &= ~(1u << l);
+      }
+    const __m256i slots = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(j)), lane);
+    const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kPack.lanes[keep]));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + std::min(count, limit)),
+                        _mm256_permutevar8x32_epi32(slots, perm));
+    count += static_cast<uint32_t>(__builtin_popcount(keep));
+  }
+#else
+  // Branch-free (about half the candidates are kept, unpredictably): every slot is written at
+  // the next free position and kept by advancing the count.
+  for (uint32_t j = b; j < e; ++j) {
+    const float dx = SX[j] - px, dy = SY[j] - py, dz = SZ[j] - pz;
+    const bool keep = (dx * dx + dy * dy + dz * dz < cut2) & (j != self) & !(skip && skip[j]);
+    out[std::min(count, limit)] = j;
+    count += keep;
+  }
+#endif
+}
+
 void CheckFinite(const std::vector<Eigen::Vector3f>& p, const char* what) {
   for (std::size_t i = 0; i < p.size(); ++i)
     FF_CHECK(p[i].allFinite(), what, ": point ", i, " is not finite");
@@ -165,6 +286,12 @@ void ParticleSystem::FixedSet::Build(const GridGeometry& g, const Eigen::Vector3
     if ((p[i].array() >= lo.array()).all() && (p[i].array() <= hi.array()).all())
       kept.push_back(static_cast<uint32_t>(i));
   const int m = static_cast<int>(kept.size());
+  box_lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  box_hi = -box_lo;
+  for (uint32_t i : kept) {
+    box_lo = box_lo.cwiseMin(p[i]);
+    box_hi = box_hi.cwiseMax(p[i]);
+  }
   cells.resize(m);
   ParallelFor(0, m, [&](int s) {
     const Eigen::Vector3f& q = p[kept[s]];
@@ -423,30 +550,33 @@ void ParticleSystem::Rebin() {
   std::swap(still_, tstill_);
 }
 
-uint32_t ParticleSystem::ListOf(int i) {
+uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   const float cut = 2 * options_.radius_m + options_.neighbour_skin_m, cut2 = cut * cut;
   const std::size_t cap = static_cast<std::size_t>(list_cap_);
+  const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
   const float px = x0_[i], py = y0_[i], pz = z0_[i];
-  uint32_t* out = list_.data() + static_cast<std::size_t>(i) * cap;
+  uint32_t* out = list_.data() + static_cast<std::size_t>(i) * list_stride();
   uint32_t count = 0;
-  // Every slot of set (SX, SY, SZ) within the cut-off; past the capacity only counted.
-  // Branch-free (about half the candidates are kept, unpredictably): every slot is written at
-  // the next free position and kept by advancing the count.
-  auto add = [&](const CellTable& table, const float* SX, const float* SY, const float* SZ,
-                 const uint8_t* skip, uint32_t self) {
-    ForEachNeighbourRun(table, px, py, pz, [&](uint32_t b, uint32_t e) {
-      for (uint32_t j = b; j < e; ++j) {
-        const float dx = SX[j] - px, dy = SY[j] - py, dz = SZ[j] - pz;
-        const bool keep = (dx * dx + dy * dy + dz * dz < cut2) & (j != self) & !(skip && skip[j]);
-        out[std::min<std::size_t>(count, cap - 1)] = j;
-        count += keep;
-      }
-    });
+  int ci, cj, ck;
+  grid_.CellCoords(px, py, pz, ci, cj, ck);
+  const uint32_t cell = grid_.CellId(ci, cj, ck);
+  // Every slot of set (SX, SY, SZ) within the cut-off, from the runs around the cell (looked
+  // up once per cell); past the capacity only counted.
+  auto add = [&](const CellTable& table, NeighbourRuns& runs, uint32_t& runs_cell, const float* SX,
+                 const float* SY, const float* SZ, const uint8_t* skip, uint32_t self) {
+    if (runs_cell != cell) {
+      runs.Gather(table, ci, cj, ck);
+      runs_cell = cell;
+    }
+    for (int r = 0; r < runs.count; ++r)
+      FilterRun(SX, SY, SZ, runs.begin[r], runs.end[r], px, py, pz, cut2, self, skip, out, count,
+                cap32);
   };
   // Dynamic neighbours at their build positions (x0_: the table bins those), so a list built
   // later for a woken particle is the one it would have got at the build. Fast particles
   // find their own pairs.
-  add(table_, x0_.data(), y0_.data(), z0_.data(), fast_.data(), static_cast<uint32_t>(i));
+  add(table_, scratch.dyn, scratch.dyn_cell, x0_.data(), y0_.data(), z0_.data(),
+      fast_list_.empty() ? nullptr : fast_.data(), static_cast<uint32_t>(i));
   const uint32_t nd = count;
   if (static_.size() > 0) {
     // The static neighbours cached within half the skin of here hold every static particle
@@ -460,10 +590,11 @@ uint32_t ParticleSystem::ListOf(int i) {
     if (scache_gen_[row] == static_gen_ && scache_cap_ == list_cap_ &&
         ex * ex + ey * ey + ez * ez < half_skin * half_skin) {
       const uint32_t m = scache_n_[row];
-      for (uint32_t q = 0; q < m; ++q) out[std::min<std::size_t>(count + q, cap - 1)] = cached[q];
+      if (count + m <= cap32) std::copy_n(cached, m, out + count);
       count += m;
     } else {
-      add(static_.table, static_.x.data(), static_.y.data(), static_.z.data(), nullptr, UINT32_MAX);
+      add(static_.table, scratch.fixed, scratch.static_cell, static_.x.data(), static_.y.data(),
+          static_.z.data(), nullptr, UINT32_MAX);
       if (count <= cap && scache_cap_ == list_cap_) {
         std::copy(out + nd, out + count, cached);
         scache_n_[row] = count - nd;
@@ -475,7 +606,9 @@ uint32_t ParticleSystem::ListOf(int i) {
     }
   }
   const uint32_t ns = count - nd;
-  if (fg_.size() > 0) add(fg_.table, fg_.x.data(), fg_.y.data(), fg_.z.data(), nullptr, UINT32_MAX);
+  if (fg_.size() > 0 && fg_.Near(px, py, pz, cut))
+    add(fg_.table, scratch.fg, scratch.fg_cell, fg_.x.data(), fg_.y.data(), fg_.z.data(), nullptr,
+        UINT32_MAX);
   list_dyn_[i] = nd;
   list_static_[i] = ns;
   list_fg_[i] = count - nd - ns;
@@ -516,39 +649,51 @@ void ParticleSystem::BuildLists() {
     fast_list_.clear();
   }
   const bool has_fg = fg_.size() > 0;
+  constexpr int kBatch = 128;  // particles per task (they share a ListScratch)
   for (;;) {
     const std::size_t cap = static_cast<std::size_t>(list_cap_);
-    if (list_.size() < static_cast<std::size_t>(n_) * cap) list_.resize(static_cast<std::size_t>(n_) * cap);
-    if (scache_cap_ != list_cap_ || scache_.size() < list_.size()) {
+    const std::size_t rows = static_cast<std::size_t>(n_);
+    if (list_.size() < rows * list_stride()) list_.resize(rows * list_stride());
+    if (scache_cap_ != list_cap_ || scache_.size() < rows * cap) {
       // A new row length (or more rows): the cached static neighbours are laid out anew.
-      scache_.resize(std::max(scache_.size(), list_.size()));
+      scache_.resize(std::max(scache_.size(), rows * cap));
       scache_cap_ = list_cap_;
       ++static_gen_;
     }
-    if (soft && state_.size() < list_.size()) state_.resize(list_.size());
+    if (soft && state_.size() < rows * cap) state_.resize(rows * cap);
     std::atomic<uint32_t> most{0};
-    ParallelForDynamic(0, n_, 256, [&](int i) {
-      list_dyn_[i] = list_static_[i] = list_fg_[i] = 0;
-      if (fast_[i]) return;
-      // A sleeping particle needs no list (its awake neighbours' lists wake it; a woken
-      // particle gets its list then), unless the foreground has come near it: then it wakes.
-      if (still_[i] >= sleep_substeps_) {
-        const float px = x_[i], py = y_[i], pz = z_[i];
-        bool fg_near = false;
-        if (has_fg)
-          ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-            for (uint32_t j = b; j < e; ++j) {
+    ParallelForDynamic(0, (n_ + kBatch - 1) / kBatch, 1, [&](int batch) {
+      ListScratch scratch;
+      const int end = std::min(n_, (batch + 1) * kBatch);
+      for (int i = batch * kBatch; i < end; ++i) {
+        list_dyn_[i] = list_static_[i] = list_fg_[i] = 0;
+        if (fast_[i]) continue;
+        // A sleeping particle needs no list (its awake neighbours' lists wake it; a woken
+        // particle gets its list then), unless the foreground has come near it: then it wakes.
+        if (still_[i] >= sleep_substeps_) {
+          const float px = x_[i], py = y_[i], pz = z_[i];
+          if (!has_fg || !fg_.Near(px, py, pz, cut)) continue;
+          int ci, cj, ck;
+          grid_.CellCoords(px, py, pz, ci, cj, ck);
+          const uint32_t cell = grid_.CellId(ci, cj, ck);
+          if (scratch.fg_cell != cell) {
+            scratch.fg.Gather(fg_.table, ci, cj, ck);
+            scratch.fg_cell = cell;
+          }
+          bool fg_near = false;
+          for (int r = 0; r < scratch.fg.count; ++r)
+            for (uint32_t j = scratch.fg.begin[r]; j < scratch.fg.end[r]; ++j) {
               const float dx = fg_.x[j] - px, dy = fg_.y[j] - py, dz = fg_.z[j] - pz;
               fg_near |= dx * dx + dy * dy + dz * dz < cut2;
             }
-          });
-        if (!fg_near) return;
-        still_[i] = 1;  // awake, not moving
-      }
-      const uint32_t total = ListOf(i);
-      if (total > cap) {
-        uint32_t m = most.load(std::memory_order_relaxed);
-        while (total > m && !most.compare_exchange_weak(m, total, std::memory_order_relaxed)) {
+          if (!fg_near) continue;
+          still_[i] = 1;  // awake, not moving
+        }
+        const uint32_t total = ListOf(i, scratch);
+        if (total > cap) {
+          uint32_t m = most.load(std::memory_order_relaxed);
+          while (total > m && !most.compare_exchange_weak(m, total, std::memory_order_relaxed)) {
+          }
         }
       }
     });
@@ -560,15 +705,31 @@ void ParticleSystem::BuildLists() {
   if (soft) CarryContactState();
 }
 
+ParticleSystem::StepConstants ParticleSystem::Constants() const {
+  StepConstants k;
+  k.r = options_.radius_m;
+  k.max_speed = options_.max_speed_mps;
+  k.max_speed2 = k.max_speed * k.max_speed;
+  k.sleep_on = options_.sleep_speed_mps > 0;
+  k.sleep_speed2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
+  k.sleep_n = sleep_substeps_;
+  k.any_asleep = k.sleep_on && maybe_asleep_;
+  const float half_skin = 0.5f * options_.neighbour_skin_m;
+  k.half_skin2 = half_skin * half_skin;
+  k.g = options_.gravity_mps2;
+  k.lo = options_.bounds_min_m;
+  k.hi = options_.bounds_max_m;
+  return k;
+}
+
 void ParticleSystem::FastPass(float h, bool& woke) {
-  const float r = options_.radius_m;
+  const StepConstants kc = Constants();
+  const float r = kc.r;
   const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
-  const Eigen::Vector3f g = options_.gravity_mps2;
-  const Eigen::Vector3f lo = options_.bounds_min_m, hi = options_.bounds_max_m;
-  const float vmax2 = options_.max_speed_mps * options_.max_speed_mps;
-  const bool sleep_on = options_.sleep_speed_mps > 0;
-  const float sleep2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
-  const uint32_t sleep_n = sleep_substeps_;
+  const Eigen::Vector3f g = kc.g, lo = kc.lo, hi = kc.hi;
+  const bool sleep_on = kc.sleep_on;
+  const float sleep2 = kc.sleep_speed2;
+  const uint32_t sleep_n = kc.sleep_n;
   const int m = static_cast<int>(fast_list_.size());
   // Bin the fast particles at their current positions (they are few: serial).
   for (int k = 0; k < m; ++k) {
@@ -632,13 +793,7 @@ void ParticleSystem::FastPass(float h, bool& woke) {
     Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
     Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
     float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
-    const float s2 = nvx * nvx + nvy * nvy + nvz * nvz;
-    if (s2 > vmax2) {
-      const float k2 = options_.max_speed_mps / std::sqrt(s2);
-      nvx *= k2;
-      nvy *= k2;
-      nvz *= k2;
-    }
+    const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
     tvx_[f] = nvx;
     tvy_[f] = nvy;
     tvz_[f] = nvz;
@@ -665,22 +820,40 @@ void ParticleSystem::Step() {
   time_s_ += options_.dt_s;
 }
 
+void ParticleSystem::BeginSubStep() {
+  if (!rebuild_) return;
+  Rebin();
+  BuildLists();
+  rebuild_ = false;
+}
+
+void ParticleSystem::EndSubStep(bool woke, bool moved_far) {
+  if (woke) {
+    // The woken particles are awake (not moving) and get their lists now, from the build
+    // positions; one that does not fit the capacity waits for a rebuild (it sits still
+    // meanwhile: asleep for one more sub-step).
+    std::atomic<bool> overflow{false};
+    const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
+    ParallelFor(0, n_, [&](int i) {
+      if (!wake_[i]) return;
+      wake_[i] = 0;
+      still_[i] = 1;
+      ListScratch scratch;
+      if (ListOf(i, scratch) > cap32) overflow.store(true, std::memory_order_relaxed);
+    });
+    if (overflow.load()) rebuild_ = true;
+  }
+  if (moved_far) rebuild_ = true;
+}
+
 void ParticleSystem::SubStep(float h) {
   if (n_ == 0) return;
-  if (rebuild_) {
-    Rebin();
-    BuildLists();
-    rebuild_ = false;
-  }
-  const float r = options_.radius_m;
+  BeginSubStep();
+  const StepConstants kc = Constants();
+  const float r = kc.r;
   const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
-  const Eigen::Vector3f g = options_.gravity_mps2;
-  const Eigen::Vector3f lo = options_.bounds_min_m, hi = options_.bounds_max_m;
-  const float vmax2 = options_.max_speed_mps * options_.max_speed_mps;
-  const bool sleep_on = options_.sleep_speed_mps > 0;
-  const float sleep2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
-  const uint32_t sleep_n = sleep_substeps_;
-  const float half_skin = 0.5f * options_.neighbour_skin_m, half_skin2 = half_skin * half_skin;
+  const Eigen::Vector3f g = kc.g, lo = kc.lo, hi = kc.hi;
+  const uint32_t sleep_n = kc.sleep_n;
   const float* X = x_.data();
   const float* Y = y_.data();
   const float* Z = z_.data();
@@ -697,8 +870,8 @@ void ParticleSystem::SubStep(float h) {
   const float* FVX = fg_.vx.data();
   const float* FVY = fg_.vy.data();
   const float* FVZ = fg_.vz.data();
-  const std::size_t cap = static_cast<std::size_t>(list_cap_);
-  std::atomic<bool> moved_far{false}, woke{false};
+  const std::size_t stride = list_stride();
+  std::atomic<bool> moved_far{false}, woke{false}, slept{false};
   const int num_fast = static_cast<int>(fast_list_.size());
   if (num_fast > 0) {
     bool fast_woke = false;
@@ -712,7 +885,7 @@ void ParticleSystem::SubStep(float h) {
   ParallelForDynamic(0, n_, 256, [&](int i) {
     if (num_fast > 0 && FAST[i]) return;  // FastPass moved it
     const float px = X[i], py = Y[i], pz = Z[i];
-    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * cap;
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * stride;
     const uint32_t nd = list_dyn_[i], ns = list_static_[i], nf = list_fg_[i];
     const uint32_t still = STILL[i];
     if (still >= sleep_n) {  // asleep: stays put (its awake neighbours wake it)
@@ -721,13 +894,16 @@ void ParticleSystem::SubStep(float h) {
       tz_[i] = pz;
       tvx_[i] = tvy_[i] = tvz_[i] = 0.0f;
       tstill_[i] = still;
+      Raise(slept);
       return;
     }
     const float vx = VX[i], vy = VY[i], vz = VZ[i];
     float ax = 0, ay = 0, az = 0;
-    // 1. Contacts with the listed neighbours. Lists are a few dozen entries: copy the
-    // neighbours' data into one contiguous candidate list and evaluate it in one vectorised
-    // pass (static candidates get zero velocity).
+    // 1. Contacts with the listed neighbours. Lists are a few dozen entries, about half of
+    // them (most of the static ones) not touching: copy the touching neighbours' data into
+    // one contiguous candidate list (branch-free: every entry is written at the next free
+    // position and kept by advancing the count) and evaluate it in one vectorised pass
+    // (static candidates get zero velocity). The entries left out would add exact zeros.
     alignas(32) float cx[kCandidates], cy[kCandidates], cz[kCandidates];
     alignas(32) float cvx[kCandidates], cvy[kCandidates], cvz[kCandidates];
     int count = 0;
@@ -741,34 +917,29 @@ void ParticleSystem::SubStep(float h) {
       Accumulate(cx, cy, cz, cvx, cvy, cvz, count, px, py, pz, vx, vy, vz, c, ax, ay, az);
       count = 0;
     };
-    for (uint32_t q = 0; q < nd; ++q, ++count) {
-      if (count == kCandidates) flush();
-      const uint32_t j = nb[q];
-      cx[count] = X[j];
-      cy[count] = Y[j];
-      cz[count] = Z[j];
-      cvx[count] = VX[j];
-      cvy[count] = VY[j];
-      cvz[count] = VZ[j];
-    }
-    for (uint32_t q = nd; q < nd + ns; ++q, ++count) {
-      if (count == kCandidates) flush();
-      const uint32_t j = nb[q];
-      cx[count] = SX[j];
-      cy[count] = SY[j];
-      cz[count] = SZ[j];
-      cvx[count] = cvy[count] = cvz[count] = 0.0f;
-    }
-    for (uint32_t q = nd + ns; q < nd + ns + nf; ++q, ++count) {
-      if (count == kCandidates) flush();
-      const uint32_t j = nb[q];
-      cx[count] = FX[j];
-      cy[count] = FY[j];
-      cz[count] = FZ[j];
-      cvx[count] = FVX[j];
-      cvy[count] = FVY[j];
-      cvz[count] = FVZ[j];
-    }
+    // The touching entries of list part nb[q0, q1) of a set (velocities SVX.. or null for the
+    // static set, at rest), in list order. Branch-free: every entry is written at the next
+    // free position and kept by advancing the count. (An AVX2 version with gathers measured
+    // slower: the gathers cost more than the scalar copies.)
+    auto gather = [&](uint32_t q0, uint32_t q1, const float* SX_, const float* SY_,
+                      const float* SZ_, const float* SVX, const float* SVY, const float* SVZ) {
+      for (uint32_t q = q0; q < q1; ++q) {
+        if (count == kCandidates) flush();
+        const uint32_t j = nb[q];
+        const float qx = SX_[j], qy = SY_[j], qz = SZ_[j];
+        const float dx = qx - px, dy = qy - py, dz = qz - pz;
+        cx[count] = qx;
+        cy[count] = qy;
+        cz[count] = qz;
+        cvx[count] = SVX ? SVX[j] : 0.0f;
+        cvy[count] = SVY ? SVY[j] : 0.0f;
+        cvz[count] = SVZ ? SVZ[j] : 0.0f;
+        count += dx * dx + dy * dy + dz * dz < c.diameter2;
+      }
+    };
+    gather(0, nd, X, Y, Z, VX, VY, VZ);
+    gather(nd, nd + ns, SX, SY, SZ, nullptr, nullptr, nullptr);
+    gather(nd + ns, nd + ns + nf, FX, FY, FZ, FVX, FVY, FVZ);
     flush();
     if (num_fast > 0) {  // reactions of the fast particles touching it
       ax += EAX[i];
@@ -784,28 +955,15 @@ void ParticleSystem::SubStep(float h) {
     Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
     // 2. Symplectic Euler with the speed clamp.
     float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
-    const float s2 = nvx * nvx + nvy * nvy + nvz * nvz;
-    if (s2 > vmax2) {
-      const float k = options_.max_speed_mps / std::sqrt(s2);
-      nvx *= k;
-      nvy *= k;
-      nvz *= k;
-    }
+    const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
     const float nx = std::clamp(px + nvx * h, lo.x(), hi.x());
     const float ny = std::clamp(py + nvy * h, lo.y(), hi.y());
     const float nz = std::clamp(pz + nvz * h, lo.z(), hi.z());
-    // Sleep bookkeeping: a slow sub-step away from the foreground counts towards sleep (at
-    // sleep_n in a row the particle stops); a fast one (counter 0) wakes the sleeping
-    // neighbours in its list. Several threads may flag the same neighbour: atomic stores.
-    const bool slow = sleep_on && s2 < sleep2;
-    const uint32_t next = !slow ? 0u : nf > 0 ? 1u : std::min(still + 1, sleep_n);
-    if (next >= sleep_n) nvx = nvy = nvz = 0.0f;
-    if (next == 0 && sleep_on)
-      for (uint32_t q = 0; q < nd; ++q)
-        if (STILL[nb[q]] >= sleep_n) {
-          __atomic_store_n(&wake_[nb[q]], uint8_t{1}, __ATOMIC_RELAXED);
-          if (!woke.load(std::memory_order_relaxed)) woke.store(true, std::memory_order_relaxed);
-        }
+    const uint32_t next = NextStill(kc, still, s2, nb, nd, nf, woke);
+    if (next >= sleep_n) {
+      nvx = nvy = nvz = 0.0f;
+      Raise(slept);
+    }
     tvx_[i] = nvx;
     tvy_[i] = nvy;
     tvz_[i] = nvz;
@@ -814,9 +972,7 @@ void ParticleSystem::SubStep(float h) {
     tz_[i] = nz;
     tstill_[i] = next;
     // 3. Moved half the skin since the lists were built: they may miss a contact soon.
-    const float dx = nx - x0_[i], dy = ny - y0_[i], dz = nz - z0_[i];
-    if (dx * dx + dy * dy + dz * dz >= half_skin2 && !moved_far.load(std::memory_order_relaxed))
-      moved_far.store(true, std::memory_order_relaxed);
+    CheckMoved(kc, i, nx, ny, nz, moved_far);
   });
   std::swap(x_, tx_);
   std::swap(y_, ty_);
@@ -825,21 +981,8 @@ void ParticleSystem::SubStep(float h) {
   std::swap(vy_, tvy_);
   std::swap(vz_, tvz_);
   std::swap(still_, tstill_);
-  if (woke.load()) {
-    // The woken particles are awake (not moving) and get their lists now, from the build
-    // positions; one that does not fit the capacity waits for a rebuild (it sits still
-    // meanwhile: asleep for one more sub-step).
-    std::atomic<bool> overflow{false};
-    const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
-    ParallelFor(0, n_, [&](int i) {
-      if (!wake_[i]) return;
-      wake_[i] = 0;
-      still_[i] = 1;
-      if (ListOf(i) > cap32) overflow.store(true, std::memory_order_relaxed);
-    });
-    if (overflow.load()) rebuild_ = true;
-  }
-  if (moved_far.load()) rebuild_ = true;
+  maybe_asleep_ = slept.load();
+  EndSubStep(woke.load(), moved_far.load());
 }
 
 std::vector<Eigen::Vector3f> ParticleSystem::Positions() const {

@@ -55,6 +55,9 @@
 // volume's frame, where "down" is rarely -z: give `gravity_mps2` in that frame).
 #pragma once
 
+#include <algorithm>
+#include <atomic>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -200,13 +203,66 @@ class ParticleSystem {
     std::vector<float> x, y, z, vx, vy, vz;
     std::vector<uint32_t> cells, kept;
     CellTable table;
+    Eigen::Vector3f box_lo, box_hi;  // bounding box of the points (empty: lo > hi)
     int size() const { return table.size(); }
     Eigen::Vector3f position(int n) const { return {x[n], y[n], z[n]}; }
+    // Whether (px, py, pz) is within `d` of the bounding box (no point farther is within d).
+    bool Near(float px, float py, float pz, float d) const {
+      return px >= box_lo.x() - d && px <= box_hi.x() + d && py >= box_lo.y() - d &&
+             py <= box_hi.y() + d && pz >= box_lo.z() - d && pz <= box_hi.z() + d;
+    }
     // Keeps the points inside [lo, hi] and sorts them by cell into x.. (and vx.. when v).
     void Build(const GridGeometry& g, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi,
                const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>* v);
   };
 
+  // What every sub-step pass of both solvers reads, from the options and the sub-step h.
+  struct StepConstants {
+    float r, max_speed, max_speed2, sleep_speed2, half_skin2;
+    bool sleep_on;
+    bool any_asleep;  // some particle may be asleep (so a moving one may have one to wake)
+    uint32_t sleep_n;  // sleep_substeps_
+    Eigen::Vector3f g, lo, hi;
+  };
+  StepConstants Constants() const;
+  // Raises a flag shared by the threads of a pass (load first: most calls find it set).
+  static void Raise(std::atomic<bool>& flag) {
+    if (!flag.load(std::memory_order_relaxed)) flag.store(true, std::memory_order_relaxed);
+  }
+  // Clamps (vx, vy, vz) to max_speed_mps; returns the squared speed before the clamp.
+  static float ClampSpeed(const StepConstants& k, float& vx, float& vy, float& vz) {
+    const float s2 = vx * vx + vy * vy + vz * vz;
+    if (s2 > k.max_speed2) {
+      const float f = k.max_speed / std::sqrt(s2);
+      vx *= f;
+      vy *= f;
+      vz *= f;
+    }
+    return s2;
+  }
+  // Sleep bookkeeping at the end of an awake particle's sub-step (squared speed s2, sleep
+  // counter `still`, list nb with nd dynamic and nf foreground entries): a slow sub-step away
+  // from the foreground counts towards sleep (at sleep_n in a row it stops: the caller zeroes
+  // its velocity); a fast one (counter 0) flags the sleeping neighbours in its list for waking
+  // (atomic stores: several threads may flag the same one). Returns the new counter.
+  uint32_t NextStill(const StepConstants& k, uint32_t still, float s2, const uint32_t* nb,
+                     uint32_t nd, uint32_t nf, std::atomic<bool>& woke) {
+    const bool slow = k.sleep_on && s2 < k.sleep_speed2;
+    const uint32_t next = !slow ? 0u : nf > 0 ? 1u : std::min(still + 1, k.sleep_n);
+    if (next == 0 && k.any_asleep)
+      for (uint32_t q = 0; q < nd; ++q)
+        if (still_[nb[q]] >= k.sleep_n) {
+          __atomic_store_n(&wake_[nb[q]], uint8_t{1}, __ATOMIC_RELAXED);
+          Raise(woke);
+        }
+    return next;
+  }
+  // Flags a rebuild when particle i, now at (x, y, z), has moved half the skin since the build.
+  void CheckMoved(const StepConstants& k, int i, float x, float y, float z,
+                  std::atomic<bool>& moved_far) const {
+    const float dx = x - x0_[i], dy = y - y0_[i], dz = z - z0_[i];
+    if (dx * dx + dy * dy + dz * dz >= k.half_skin2) Raise(moved_far);
+  }
   void SubStep(float h);
   void SoftSubStep(float h);  // soft_contacts.cc
   // After BuildLists with the soft solver: each new list entry takes the impulses the same
@@ -214,9 +270,21 @@ class ParticleSystem {
   void CarryContactState();
   void Rebin();       // cell ids of x_.., radix sort, reorder every dynamic array into cell order
   void BuildLists();  // neighbour lists of every dynamic particle from the three cell tables
+  // The neighbour runs of the last cell a list was built in (per set), reused by the next
+  // particle of the same cell (the dynamic set is cell-sorted: a cell's particles are
+  // consecutive). One per thread and batch of particles.
+  struct ListScratch {
+    uint32_t dyn_cell = UINT32_MAX, static_cell = UINT32_MAX, fg_cell = UINT32_MAX;
+    NeighbourRuns dyn, fixed, fg;
+  };
   // Particle i's list from the build positions x0_..; returns its length (it was written only
   // when that is at most list_cap_).
-  uint32_t ListOf(int i);
+  uint32_t ListOf(int i, ListScratch& scratch);
+  // The sub-step's opening and closing shared by both solvers: re-bin and rebuild when asked;
+  // give the woken particles their lists and ask for a rebuild when one does not fit or some
+  // particle has moved half the skin.
+  void BeginSubStep();
+  void EndSubStep(bool woke, bool moved_far);
   // The fast particles' sub-step: their contacts from the grid, reactions into ea*_.
   void FastPass(float h, bool& woke);
 
@@ -244,9 +312,13 @@ class ParticleSystem {
   std::vector<uint32_t> id_, tid_, cells_;
   uint32_t next_id_ = 0;
   CellTable table_;
-  // Neighbour lists: particle i's neighbours at list_[i * list_cap_ ...]: list_dyn_[i] dynamic
-  // slots, then list_static_[i] static slots, then list_fg_[i] foreground slots. Positions at
-  // the last build (x0_..) measure how far particles have moved since.
+  // Neighbour lists: particle i's neighbours at list_[i * list_stride() ...]: list_dyn_[i]
+  // dynamic slots, then list_static_[i] static slots, then list_fg_[i] foreground slots, at
+  // most list_cap_ in all; a row has kListPad more entries, which the vectorised build
+  // overwrites (it stores 8 slots at a time). Positions at the last build (x0_..) measure how
+  // far particles have moved since.
+  static constexpr int kListPad = 8;
+  std::size_t list_stride() const { return static_cast<std::size_t>(list_cap_ + kListPad); }
   std::vector<uint32_t> list_, list_dyn_, list_static_, list_fg_;
   int list_cap_ = 48;
   std::vector<float> x0_, y0_, z0_;
@@ -285,6 +357,9 @@ class ParticleSystem {
   uint32_t static_gen_ = 1;
   int scache_cap_ = 0;
   bool rebuild_ = true;  // a set changed: re-bin and rebuild before the next sub-step
+  // Whether a particle may be asleep: set when one ended the last sub-step asleep (the
+  // sub-steps then look for sleeping neighbours to wake; while none sleeps, they skip that).
+  bool maybe_asleep_ = true;
   int64_t rebuilds_ = 0;
   double time_s_ = 0;
 };

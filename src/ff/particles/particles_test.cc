@@ -84,8 +84,10 @@ TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
   std::uniform_real_distribution<float> ux(-0.3f, 0.3f), uy(-0.2f, 0.2f), uz(-0.1f, 0.4f);
   CellTable table;
   table.Reset(g);
-  for (int round = 0; round < 2; ++round) {  // the second build must clear the first one's cells
-    const int n = round == 0 ? 6000 : 2500;
+  // Each build must clear the previous one's cells (and occupancy bits); the last is sparse, so
+  // most runs meet empty cells.
+  for (int round = 0; round < 3; ++round) {
+    const int n = round == 0 ? 6000 : round == 1 ? 2500 : 60;
     std::vector<Vector3f> p(n);
     std::vector<uint32_t> cells(n);
     for (int i = 0; i < n; ++i) {
@@ -98,12 +100,24 @@ TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
     for (int q = 0; q < 400; ++q) {
       const Vector3f c(ux(rng), uy(rng), uz(rng));
       std::vector<uint32_t> found;
+      std::vector<std::pair<uint32_t, uint32_t>> runs;
       ForEachNeighbourRun(table, c.x(), c.y(), c.z(), [&](uint32_t b, uint32_t e) {
+        runs.emplace_back(b, e);
         for (uint32_t s = b; s < e; ++s) {
           const uint32_t i = table.order()[s];
           if ((p[i] - c).norm() < cell) found.push_back(i);
         }
       });
+      // The kept form (NeighbourRuns, looked up once per cell) holds the same runs.
+      int ci, cj, ck;
+      g.CellCoords(c.x(), c.y(), c.z(), ci, cj, ck);
+      NeighbourRuns kept;
+      kept.Gather(table, ci, cj, ck);
+      ASSERT_EQ(kept.count, static_cast<int>(runs.size()));
+      for (int r = 0; r < kept.count; ++r) {
+        EXPECT_EQ(kept.begin[r], runs[r].first);
+        EXPECT_EQ(kept.end[r], runs[r].second);
+      }
       std::vector<uint32_t> expected;
       for (int i = 0; i < n; ++i)
         if ((p[i] - c).norm() < cell) expected.push_back(static_cast<uint32_t>(i));
@@ -381,6 +395,40 @@ TEST(Particles, CachedStaticNeighboursMatchFreshGridQueries) {
   EXPECT_GT(moved, listed.neighbour_skin_m) << "nothing moved far enough to refresh its static neighbours";
   EXPECT_LT(worst, 1e-4f);
   for (std::size_t i = 0; i < p.size(); ++i) EXPECT_GT(pb[i].z(), 1.5f * r) << i;  // on the plane
+}
+
+// A particle inside two dense spherical shells of resting foreground points (radii 2r + 1 mm
+// and 2r + 3.5 mm, about 3 mm apart: some 1,400 within the list cut-off, far beyond the initial
+// list capacity) moves towards +x at 5 cm/s. The lists grow to hold them all, and the list
+// built at the start (no rebuild before the particle has moved half the skin) holds the
+// points it runs into: it bounces back within a couple of millimetres. A list that lost the
+// shells' +x side (the last entries in cell order) would let it run on past them.
+TEST(Particles, DenseForegroundListsGrowAndStayComplete) {
+  ParticleOptions o = FreeSpace();
+  o.sleep_speed_mps = 0;
+  const float r = o.radius_m;
+  std::vector<Vector3f> shells;
+  for (const float radius : {2 * r + 0.001f, 2 * r + 0.0035f}) {
+    const int n = static_cast<int>(4 * 3.14159f * radius * radius / (0.003f * 0.003f));
+    for (int k = 0; k < n; ++k) {  // a Fibonacci sphere: evenly spread points
+      const float z = 1 - (2 * k + 1.0f) / n, rho = std::sqrt(1 - z * z);
+      const float phi = 2.39996323f * k;
+      shells.push_back(radius * Vector3f(rho * std::cos(phi), rho * std::sin(phi), z));
+    }
+  }
+  ASSERT_GT(shells.size(), 1000u);
+  ParticleSystem sys(o);
+  sys.SetForeground(shells, std::vector<Vector3f>(shells.size(), Vector3f::Zero()));
+  sys.AddDynamic({Vector3f::Zero()}, {Vector3f(0.05f, 0, 0)});
+  float most_x = 0, least_vx = 1;
+  for (int s = 0; s < 6; ++s) {  // 0.2 s: 1 cm at 5 cm/s without the shells
+    sys.Step();
+    most_x = std::max(most_x, sys.position(0).x());
+    least_vx = std::min(least_vx, sys.velocity(0).x());
+  }
+  EXPECT_LT(most_x, 0.002f) << "it ran through the shells";
+  EXPECT_LT(least_vx, 0.0f) << "it never bounced back";
+  EXPECT_LT(std::abs(sys.position(0).y()) + std::abs(sys.position(0).z()), 5e-4f);
 }
 
 TEST(Particles, FastParticlesConserveMomentum) {

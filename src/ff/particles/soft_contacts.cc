@@ -81,25 +81,35 @@ inline void SolveContact(float nx, float ny, float nz, float overlap, float rvx,
   az += jz - lam * nz;
 }
 
+// The wall contact on one axis of a particle at coordinate p with velocity v (before the
+// contacts act) along it: the nearer face, the normal towards it (sign) and the overlap; active
+// when the particle overlaps it or would reach it within the sub-step h (speculative, as the
+// pair contacts). The wall is a body at rest, so (0 - v) . n = -sign v.
+struct WallContact {
+  float sign, overlap;
+  bool active;
+};
+
+inline WallContact NearWall(float p, float lo, float hi, float r, float h, float v) {
+  const float to_lo = p - lo, to_hi = hi - p;
+  WallContact w;
+  w.sign = to_lo < to_hi ? -1.0f : 1.0f;
+  w.overlap = r - std::min(to_lo, to_hi);
+  w.active = w.overlap - h * std::min(-w.sign * v, 0.0f) > 0;
+  return w;
+}
+
 }  // namespace
 
 void ParticleSystem::SoftSubStep(float h) {
   if (n_ == 0) return;
-  if (rebuild_) {
-    Rebin();
-    BuildLists();
-    rebuild_ = false;
-  }
-  const float r = options_.radius_m, diameter = 2 * r;
+  BeginSubStep();
+  const StepConstants kc = Constants();
+  const float r = kc.r, diameter = 2 * r;
   SoftParams sp{h * options_.spring, h * (h * options_.spring + options_.damping),
                 h * options_.shear, 1 / h, false};
-  const Eigen::Vector3f g = options_.gravity_mps2;
-  const Eigen::Vector3f lo = options_.bounds_min_m, hi = options_.bounds_max_m;
-  const float vmax2 = options_.max_speed_mps * options_.max_speed_mps;
-  const bool sleep_on = options_.sleep_speed_mps > 0;
-  const float sleep2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
-  const uint32_t sleep_n = sleep_substeps_;
-  const float half_skin = 0.5f * options_.neighbour_skin_m, half_skin2 = half_skin * half_skin;
+  const Eigen::Vector3f g = kc.g, lo = kc.lo, hi = kc.hi;
+  const uint32_t sleep_n = kc.sleep_n;
   const std::size_t cap = static_cast<std::size_t>(list_cap_);
   const int nfg = fg_.size();
   const uint32_t fg_base = static_cast<uint32_t>(n_), zero_slot = static_cast<uint32_t>(n_ + nfg);
@@ -143,7 +153,7 @@ void ParticleSystem::SoftSubStep(float h) {
     }
     const float px = X[i], py = Y[i], pz = Z[i];
     const float vx = A[0][i], vy = A[1][i], vz = A[2][i];
-    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * cap;
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * list_stride();
     ContactState* st = state_.data() + static_cast<std::size_t>(i) * cap;
     const uint32_t nd = list_dyn_[i], ns = list_static_[i], nf = list_fg_[i];
     uint32_t m = 0;
@@ -175,10 +185,7 @@ void ParticleSystem::SoftSubStep(float h) {
     const float p3[3] = {px, py, pz}, v3[3] = {vx, vy, vz};
     uint32_t walls = 0;
     for (int a = 0; a < 3; ++a) {
-      const float to_lo = p3[a] - lo[a], to_hi = hi[a] - p3[a];
-      const float sign = to_lo < to_hi ? -1.0f : 1.0f;  // normal towards the wall
-      const float overlap = r - std::min(to_lo, to_hi);
-      if (overlap - h * std::min(-sign * v3[a], 0.0f) <= 0)  // (0 - v) . n
+      if (!NearWall(p3[a], lo[a], hi[a], r, h, v3[a]).active)
         ws[a] = ContactState();
       else
         ++walls;
@@ -234,15 +241,15 @@ void ParticleSystem::SoftSubStep(float h) {
       ContactState* ws = wall_state_.data() + 3 * static_cast<std::size_t>(i);
       const float p3[3] = {X[i], Y[i], Z[i]};
       float* u3[3] = {&ux, &uy, &uz};
+      WallContact wall[3];
       for (int a = 0; a < 3; ++a) {
-        const float to_lo = p3[a] - lo[a], to_hi = hi[a] - p3[a];
-        const float sign = to_lo < to_hi ? -1.0f : 1.0f;
-        if (r - std::min(to_lo, to_hi) - h * std::min(-sign * SV[a][i], 0.0f) <= 0) continue;
+        wall[a] = NearWall(p3[a], lo[a], hi[a], r, h, SV[a][i]);
+        if (!wall[a].active) continue;
         const ContactState& s = ws[a];
         ux += s.jx;
         uy += s.jy;
         uz += s.jz;
-        *u3[a] -= s.lam * sign;
+        *u3[a] -= s.lam * wall[a].sign;
       }
       if (solve) {
         // Sweep: update the contact's impulses from u (which holds their old values) and
@@ -262,13 +269,10 @@ void ParticleSystem::SoftSubStep(float h) {
           sweep(c.nx, c.ny, c.nz, c.overlap, V[0][c.v], V[1][c.v], V[2][c.v], c.s);
         }
         for (int a = 0; a < 3; ++a) {
-          const float to_lo = p3[a] - lo[a], to_hi = hi[a] - p3[a];
-          const float sign = to_lo < to_hi ? -1.0f : 1.0f;
-          const float overlap = r - std::min(to_lo, to_hi);
-          if (overlap - h * std::min(-sign * SV[a][i], 0.0f) <= 0) continue;  // as in the pre-pass
+          if (!wall[a].active) continue;  // as in the pre-pass
           float n3[3] = {0, 0, 0};
-          n3[a] = sign;
-          sweep(n3[0], n3[1], n3[2], overlap, 0, 0, 0, ws[a]);
+          n3[a] = wall[a].sign;
+          sweep(n3[0], n3[1], n3[2], wall[a].overlap, 0, 0, 0, ws[a]);
         }
       }
       W[0][i] = ux;
@@ -286,13 +290,7 @@ void ParticleSystem::SoftSubStep(float h) {
   // The positions move with these velocities (the springs push overlaps apart) ...
   ParallelFor(0, n_, [&](int i) {
     float vx = A[0][i], vy = A[1][i], vz = A[2][i];
-    const float s2 = vx * vx + vy * vy + vz * vz;
-    if (s2 > vmax2) {
-      const float k = options_.max_speed_mps / std::sqrt(s2);
-      vx *= k;
-      vy *= k;
-      vz *= k;
-    }
+    ClampSpeed(kc, vx, vy, vz);
     tx_[i] = std::clamp(X[i] + vx * h, lo.x(), hi.x());
     ty_[i] = std::clamp(Y[i] + vy * h, lo.y(), hi.y());
     tz_[i] = std::clamp(Z[i] + vz * h, lo.z(), hi.z());
@@ -309,34 +307,25 @@ void ParticleSystem::SoftSubStep(float h) {
 
   // 3. The result: speed clamp, positions, impulses back into the list entries, sleeping and
   // waking as in the explicit sub-step, and whether the lists are still good.
-  std::atomic<bool> moved_far{false}, woke{false};
+  std::atomic<bool> moved_far{false}, woke{false}, slept{false};
   ParallelForDynamic(0, n_, 256, [&](int i) {
     const uint32_t still = STILL[i];
     tstill_[i] = still;
-    if (still >= sleep_n) return;  // asleep: stays put with v = 0
-    float nvx = A[0][i], nvy = A[1][i], nvz = A[2][i];
-    const float s2 = nvx * nvx + nvy * nvy + nvz * nvz;
-    if (s2 > vmax2) {
-      const float k = options_.max_speed_mps / std::sqrt(s2);
-      nvx *= k;
-      nvy *= k;
-      nvz *= k;
+    if (still >= sleep_n) {  // asleep: stays put with v = 0
+      Raise(slept);
+      return;
     }
+    float nvx = A[0][i], nvy = A[1][i], nvz = A[2][i];
+    const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
     const float nx = tx_[i], ny = ty_[i], nz = tz_[i];
     const SoftContact* cs = contacts_.data() + static_cast<std::size_t>(i) * cap;
     ContactState* st = state_.data() + static_cast<std::size_t>(i) * cap;
-    for (uint32_t k = 0, m = num_contacts_[i]; k < m; ++k) st[cs[k].q] = cs[k].s;
-    const uint32_t nd = list_dyn_[i], nf = list_fg_[i];
-    const bool slow = sleep_on && s2 < sleep2;
-    const uint32_t next = !slow ? 0u : nf > 0 ? 1u : std::min(still + 1, sleep_n);
-    if (next >= sleep_n) nvx = nvy = nvz = 0.0f;
-    if (next == 0 && sleep_on) {
-      const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * cap;
-      for (uint32_t q = 0; q < nd; ++q)
-        if (STILL[nb[q]] >= sleep_n) {
-          __atomic_store_n(&wake_[nb[q]], uint8_t{1}, __ATOMIC_RELAXED);
-          if (!woke.load(std::memory_order_relaxed)) woke.store(true, std::memory_order_relaxed);
-        }
+    for (uint32_t q = 0, m = num_contacts_[i]; q < m; ++q) st[cs[q].q] = cs[q].s;
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * list_stride();
+    const uint32_t next = NextStill(kc, still, s2, nb, list_dyn_[i], list_fg_[i], woke);
+    if (next >= sleep_n) {
+      nvx = nvy = nvz = 0.0f;
+      Raise(slept);
     }
     if (next >= sleep_n)
       for (int a = 0; a < 3; ++a) wall_state_[3 * static_cast<std::size_t>(i) + a] = ContactState();
@@ -344,26 +333,14 @@ void ParticleSystem::SoftSubStep(float h) {
     vy_[i] = nvy;
     vz_[i] = nvz;
     tstill_[i] = next;
-    const float dx = nx - x0_[i], dy = ny - y0_[i], dz = nz - z0_[i];
-    if (dx * dx + dy * dy + dz * dz >= half_skin2 && !moved_far.load(std::memory_order_relaxed))
-      moved_far.store(true, std::memory_order_relaxed);
+    CheckMoved(kc, i, nx, ny, nz, moved_far);
     x_[i] = nx;
     y_[i] = ny;
     z_[i] = nz;
   });
   std::swap(still_, tstill_);  // (the wake test above read the sub-step's start)
-  if (woke.load()) {
-    std::atomic<bool> overflow{false};
-    const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
-    ParallelFor(0, n_, [&](int i) {
-      if (!wake_[i]) return;
-      wake_[i] = 0;
-      still_[i] = 1;  // awake, not moving
-      if (ListOf(i) > cap32) overflow.store(true, std::memory_order_relaxed);
-    });
-    if (overflow.load()) rebuild_ = true;
-  }
-  if (moved_far.load()) rebuild_ = true;
+  maybe_asleep_ = slept.load();
+  EndSubStep(woke.load(), moved_far.load());
 }
 
 void ParticleSystem::CarryContactState() {
@@ -387,7 +364,7 @@ void ParticleSystem::CarryContactState() {
     while (size < 2 * plen) size *= 2;
     const uint32_t mask = size - 1;
     std::fill_n(keys, size, kNone);
-    const uint32_t* old = list_prev_.data() + row * pcap;
+    const uint32_t* old = list_prev_.data() + row * (pcap + kListPad);
     const ContactState* old_state = state_prev_.data() + row * pcap;
     auto hash = [](uint32_t k) { return (k * 2654435761u) >> 7; };
     for (uint32_t q = 0; q < plen; ++q) {
@@ -400,7 +377,7 @@ void ParticleSystem::CarryContactState() {
       keys[h] = key;
       vals[h] = static_cast<uint16_t>(q);
     }
-    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * cap;
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * list_stride();
     ContactState* st = state_.data() + static_cast<std::size_t>(i) * cap;
     const uint32_t nd = list_dyn_[i], ns = list_static_[i];
     for (uint32_t q = 0; q < nd + ns; ++q) {
