@@ -114,7 +114,8 @@ float MatchScanline(const Entry* P, int np, const Entry* Q, int nq, const Contou
       const float d = p.x - q.x;
       if (d >= o.min_disparity_px && d <= o.max_disparity_px && p.hole == q.hole &&
           std::abs(p.bbox_height - q.bbox_height) <= o.max_bbox_height_diff_px) {
-        const float dn = std::hypot(p.nx - q.nx, p.ny - q.ny);  // Eq. 3.2
+        const float ex = p.nx - q.nx, ey = p.ny - q.ny;  // unit normals: no overflow
+        const float dn = std::sqrt(ex * ex + ey * ey);   // Eq. 3.2
         const float cm = o.normal_weight * dn + o.centroid_weight * std::abs(p.dist_c - q.dist_c);
         const float prev = Lp[j - 1];
         const float cs = std::isnan(prev) ? 0.f

@@ -33,24 +33,47 @@ void InvalidateAlongScanline(const Contour& contour, float max_angle_deg,
 }
 
 void InvalidateOutliers(float max_diff_m, int neighbours, std::vector<float>& depth) {
+  FF_CHECK(neighbours >= 1 && neighbours <= 32, "InvalidateOutliers: neighbours must be in 1..32");
   const int n = static_cast<int>(depth.size());
-  std::vector<int> valid;
+  // Per-thread buffers: no allocation per contour once they have grown.
+  thread_local std::vector<int> valid;
+  thread_local std::vector<float> keep;
+  valid.clear();
   for (int i = 0; i < n; ++i) {
     if (!std::isnan(depth[i])) valid.push_back(i);
   }
   const int nv = static_cast<int>(valid.size());
   if (nv < 2) return;
   const int k = std::min(neighbours, (nv - 1) / 2 > 0 ? (nv - 1) / 2 : 1);
-  std::vector<float> keep(nv), near;
+  keep.resize(nv);
+  float near[64];  // 2 k <= 64 (PostProcessOptions::Check: outlier_neighbours <= 32)
   for (int a = 0; a < nv; ++a) {
-    near.clear();
+    int m = 0;
     for (int s = 1; s <= k; ++s) {
-      near.push_back(depth[valid[(a - s + nv * 8) % nv]]);
-      near.push_back(depth[valid[(a + s) % nv]]);
+      int before = a - s, after = a + s;
+      if (before < 0) before += nv * ((-before + nv - 1) / nv);
+      if (after >= nv) after %= nv;
+      near[m++] = depth[valid[before]];
+      near[m++] = depth[valid[after]];
     }
-    std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
-    keep[a] =
-        std::abs(depth[valid[a]] - near[near.size() / 2]) <= max_diff_m ? depth[valid[a]] : kNaN;
+    // The upper median (element m / 2 in sorted order): 6 values (the default 3 + 3) by a
+    // branch-free sorting network, more by insertion sort.
+    if (m == 6) {
+      auto cx = [&](int i, int j) {
+        const float lo = std::min(near[i], near[j]), hi = std::max(near[i], near[j]);
+        near[i] = lo, near[j] = hi;
+      };
+      cx(0, 5), cx(1, 3), cx(2, 4), cx(1, 2), cx(3, 4), cx(0, 3);
+      cx(2, 5), cx(0, 1), cx(2, 3), cx(4, 5), cx(1, 2), cx(3, 4);
+    } else {
+      for (int i = 1; i < m; ++i) {
+        const float v = near[i];
+        int j = i - 1;
+        for (; j >= 0 && near[j] > v; --j) near[j + 1] = near[j];
+        near[j + 1] = v;
+      }
+    }
+    keep[a] = std::abs(depth[valid[a]] - near[m / 2]) <= max_diff_m ? depth[valid[a]] : kNaN;
   }
   for (int a = 0; a < nv; ++a) depth[valid[a]] = keep[a];
 }
@@ -71,7 +94,8 @@ void SmoothAlongContour(int window, std::vector<float>& depth) {
       ++count;
     }
   }
-  std::vector<float> out(n);
+  thread_local std::vector<float> out;  // per-thread: no allocation per contour
+  out.resize(n);
   for (int i = 0; i < n; ++i) {
     out[i] = std::isnan(depth[i]) || count == 0 ? kNaN : static_cast<float>(sum / count);
     const float add = at(i + h + 1), sub = at(i - h);
@@ -84,7 +108,7 @@ void SmoothAlongContour(int window, std::vector<float>& depth) {
       --count;
     }
   }
-  depth.swap(out);
+  std::copy(out.begin(), out.end(), depth.begin());
 }
 
 bool FillGaps(std::vector<float>& depth) {

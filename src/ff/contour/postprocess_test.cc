@@ -1,7 +1,9 @@
 // Each post-processing rule of 3.3.4 on its own, then all four together.
 #include "ff/contour/postprocess.h"
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -43,6 +45,50 @@ TEST(PostProcess, InvalidatesOutliersAgainstContourNeighbours) {
   EXPECT_FLOAT_EQ(depth[9], 0.4f);
   EXPECT_FLOAT_EQ(depth[11], 0.4f);
   EXPECT_FLOAT_EQ(depth[0], 0.4f);  // wraps around the closed contour
+}
+
+TEST(PostProcess, OutlierRuleMatchesTheMedianOfTheNeighbours) {
+  // Against a direct reading of rule 2 (the upper median of the k valid neighbours on each
+  // side, wrapping around), on random depths with gaps, for short contours and several k.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.395f, 0.405f);
+  std::bernoulli_distribution gap(0.2);
+  for (const int n : {3, 5, 9, 40, 301}) {
+    for (const int k : {1, 2, 3, 5}) {
+      std::vector<float> depth(n);
+      for (float& d : depth) d = gap(rng) ? kNaN : u(rng);
+      std::vector<int> valid;
+      for (int i = 0; i < n; ++i) {
+        if (!std::isnan(depth[i])) valid.push_back(i);
+      }
+      std::vector<float> expected = depth;
+      const int nv = static_cast<int>(valid.size());
+      if (nv >= 2) {
+        const int kk = std::min(k, std::max(1, (nv - 1) / 2));
+        for (int a = 0; a < nv; ++a) {
+          std::vector<float> near;
+          for (int s = 1; s <= kk; ++s) {
+            near.push_back(depth[valid[((a - s) % nv + nv) % nv]]);
+            near.push_back(depth[valid[(a + s) % nv]]);
+          }
+          std::sort(near.begin(), near.end());
+          if (std::abs(depth[valid[a]] - near[near.size() / 2]) > 0.003f) {
+            expected[valid[a]] = kNaN;
+          }
+        }
+      }
+      InvalidateOutliers(0.003f, k, depth);
+      EXPECT_THROW(InvalidateOutliers(0.003f, 0, depth), Error);
+      EXPECT_THROW(InvalidateOutliers(0.003f, 33, depth), Error);
+      for (int i = 0; i < n; ++i) {
+        if (std::isnan(expected[i])) {
+          EXPECT_TRUE(std::isnan(depth[i])) << n << " " << k << " " << i;
+        } else {
+          EXPECT_EQ(depth[i], expected[i]) << n << " " << k << " " << i;
+        }
+      }
+    }
+  }
 }
 
 TEST(PostProcess, SlidingMeanAlongTheContour) {

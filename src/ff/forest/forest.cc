@@ -141,24 +141,41 @@ struct Trainer {
 }  // namespace
 
 Signal ResampleClosed(const std::vector<Eigen::Vector3f>& points, float step_m) {
-  FF_CHECK(step_m > 0 && std::isfinite(step_m), "ResampleClosed: step_m must be > 0");
   Signal out;
+  ResampleClosed(points, step_m, out);
+  return out;
+}
+
+void ResampleClosed(const std::vector<Eigen::Vector3f>& points, float step_m, Signal& out,
+                    std::vector<int>* segment) {
+  FF_CHECK(step_m > 0 && std::isfinite(step_m), "ResampleClosed: step_m must be > 0");
+  FF_CHECK(&points != &out, "ResampleClosed: the output must not be the input");
+  out.clear();
+  if (segment) segment->clear();
   const int n = static_cast<int>(points.size());
-  if (n < 2) return points;
+  if (n < 2) {
+    out.assign(points.begin(), points.end());
+    if (segment) segment->assign(n, 0);
+    return;
+  }
   double carry = 0;  // arc length since the last output point
   out.push_back(points[0]);
+  if (segment) segment->push_back(0);
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector3f a = points[i], b = points[(i + 1) % n];
     const double len = (b - a).norm();
     double t = step_m - carry;
     while (t <= len) {
       out.push_back(a + (b - a) * static_cast<float>(t / len));
+      if (segment) segment->push_back(i);
       t += step_m;
     }
     carry = len - (t - step_m);
   }
-  if (out.size() > 1 && (out.back() - out.front()).norm() < 0.5f * step_m) out.pop_back();
-  return out;
+  if (out.size() > 1 && (out.back() - out.front()).norm() < 0.5f * step_m) {
+    out.pop_back();
+    if (segment) segment->pop_back();
+  }
 }
 
 void ForestOptions::Check() const {
@@ -204,6 +221,68 @@ void Forest::Train(const std::vector<Signal>& signals, const std::vector<Sample>
     trainer.Build(idx, 0);
     trees_.push_back(std::move(trainer.tree));
   }
+  Flatten();
+}
+
+void Forest::Flatten() {
+  flat_.clear();
+  roots_.clear();
+  depth_.clear();
+  leaf_of_.clear();
+  leaf_a_.clear();
+  leaf_b_.clear();
+  max_offset_ = 0;
+  const float w = trees_.empty() ? 0.f : 1.f / static_cast<float>(trees_.size());
+  struct Item {
+    int node, parent, depth;  // node of the tree, the record whose `right` it fills (or -1)
+  };
+  std::vector<Item> stack;
+  for (const Tree& tree : trees_) {
+    roots_.push_back(static_cast<int32_t>(flat_.size()));
+    int32_t depth = 0;
+    stack.assign(1, Item{0, -1, 0});
+    while (!stack.empty()) {  // depth first, left subtree first: left child = next record
+      const Item it = stack.back();
+      stack.pop_back();
+      const int32_t record = static_cast<int32_t>(flat_.size());
+      if (it.parent >= 0) flat_[it.parent].right = record;
+      const Node& n = tree.nodes[it.node];
+      FlatNode f;
+      if (n.leaf()) {
+        f.right = record;  // stays here
+        leaf_of_.push_back(static_cast<int32_t>(leaf_a_.size() / std::max(num_a_, 1)));
+        for (float v : n.hist_a) leaf_a_.push_back(w * v);
+        for (float v : n.hist_b) leaf_b_.push_back(w * v);
+        flat_.push_back(f);
+        continue;
+      }
+      depth = std::max(depth, it.depth + 1);
+      f.o1 = 3 * n.u1 + n.axis;
+      f.o2 = 3 * n.u2 + n.axis;
+      f.threshold = n.threshold;
+      max_offset_ = std::max({max_offset_, std::abs(n.u1), std::abs(n.u2)});
+      flat_.push_back(f);
+      leaf_of_.push_back(-1);
+      stack.push_back(Item{n.right, record, it.depth + 1});  // after the whole left subtree
+      stack.push_back(Item{n.left, -1, it.depth + 1});
+    }
+    depth_.push_back(depth);
+  }
+}
+
+void Forest::PadSignal(const Signal& X, PaddedSignal& out) const {
+  const int n = static_cast<int>(X.size());
+  FF_CHECK(n >= 1, "Forest::PadSignal: empty signal");
+  out.n = n;
+  out.pad = max_offset_;
+  out.xyz.resize(3 * static_cast<size_t>(n + 2 * max_offset_));
+  float* p = out.xyz.data();
+  for (int i = -max_offset_; i < n + max_offset_; ++i, p += 3) {
+    const Eigen::Vector3f& x = X[((i % n) + n) % n];  // ContourFeature's wrap
+    p[0] = x.x();
+    p[1] = x.y();
+    p[2] = x.z();
+  }
 }
 
 void Forest::Predict(const Signal& X, int s, float* dist_a, float* dist_b) const {
@@ -220,6 +299,54 @@ void Forest::Predict(const Signal& X, int s, float* dist_a, float* dist_b) const
     }
     if (dist_b) {
       for (int i = 0; i < num_b_; ++i) dist_b[i] += w * leaf.hist_b[i];
+    }
+  }
+}
+
+void Forest::Predict(const PaddedSignal& X, int s, float* dist_a, float* dist_b) const {
+  PredictRange(X, s, 1, dist_a, dist_b);
+}
+
+void Forest::PredictRange(const PaddedSignal& X, int s, int count, float* dist_a,
+                          float* dist_b) const {
+  FF_CHECK(X.pad >= max_offset_ && s >= 0 && count >= 0 && s + count <= X.n,
+           "Forest::PredictRange: points ", s, " + ", count, " of a signal of ", X.n,
+           " points padded by ", X.pad, " (the forest needs ", max_offset_, ")");
+  // kLanes points walk a tree together, one level per step (a leaf steps onto itself): their
+  // chains of dependent loads overlap instead of waiting for each other.
+  constexpr int kLanes = 8;
+  const int T = static_cast<int>(roots_.size());
+  const FlatNode* nodes = flat_.data();
+  int32_t leaf[kLanes * 64];  // [lane][tree]; trees <= 64 (ForestOptions::Check)
+  for (int s0 = s; s0 < s + count; s0 += kLanes) {
+    const int m = std::min(kLanes, s + count - s0);
+    const float* p[kLanes];
+    for (int l = 0; l < kLanes; ++l) p[l] = X.point(s0 + std::min(l, m - 1));
+    for (int t = 0; t < T; ++t) {
+      int32_t k[kLanes];
+      for (int l = 0; l < kLanes; ++l) k[l] = roots_[t];
+      for (int d = 0; d < depth_[t]; ++d) {
+        for (int l = 0; l < kLanes; ++l) {
+          const FlatNode& n = nodes[k[l]];
+          k[l] = p[l][n.o1] - p[l][n.o2] < n.threshold ? k[l] + 1 : n.right;  // Eq. 3.4
+        }
+      }
+      for (int l = 0; l < m; ++l) leaf[l * 64 + t] = leaf_of_[k[l]];
+    }
+    // Sums point by point, tree by tree: the order of Predict on each point in turn.
+    for (int l = 0; l < m; ++l) {
+      for (int t = 0; t < T; ++t) {
+        const size_t id = static_cast<size_t>(leaf[l * 64 + t]);
+        if (dist_a) {
+          const float* h = leaf_a_.data() + id * num_a_;
+          for (int i = 0; i < num_a_; ++i) dist_a[i] += h[i];
+        }
+        if (dist_b) {
+          const float* h = leaf_b_.data() + id * num_b_;
+          float* b = dist_b + static_cast<size_t>(s0 - s + l) * num_b_;
+          for (int i = 0; i < num_b_; ++i) b[i] += h[i];
+        }
+      }
     }
   }
 }
@@ -286,6 +413,7 @@ Forest Forest::FromJson(const nlohmann::json& j, const std::string& context) {
     Fail(context, ": bad forest: ", e.what());
   }
   FF_CHECK(!f.trees_.empty(), context, ": no trees");
+  f.Flatten();
   return f;
 }
 

@@ -32,6 +32,10 @@ inline float ContourFeature(const Signal& X, int s, int u1, int u2, int axis) {
 
 /// Resamples a closed polyline to points `step_m` apart along its arc length.
 Signal ResampleClosed(const std::vector<Eigen::Vector3f>& points, float step_m);
+/// The same into `out` (its storage is reused); `segment`, when given, gets for each output
+/// point the index of the input point that starts the segment it lies on.
+void ResampleClosed(const std::vector<Eigen::Vector3f>& points, float step_m, Signal& out,
+                    std::vector<int>* segment = nullptr);
 
 struct Sample {
   int signal = 0;  // index into the signals
@@ -67,6 +71,15 @@ struct Tree {
   std::vector<Node> nodes;  // nodes[0] is the root
 };
 
+/// A signal laid out for Forest::Predict's fast path (PadSignal): x, y, z of each point
+/// interleaved, with `pad` points wrapped around the closed contour before the first and after
+/// the last one, so a feature is one subtraction without index wrapping.
+struct PaddedSignal {
+  std::vector<float> xyz;  // 3 * (n + 2 * pad) floats
+  int n = 0, pad = 0;
+  const float* point(int s) const { return xyz.data() + 3 * (s + pad); }
+};
+
 class Forest {
  public:
   /// Trains on `samples` over `signals`. Throws ff::Error on bad options or labels.
@@ -74,6 +87,18 @@ class Forest {
              const ForestOptions& options);
   /// Adds the averaged leaf histograms for point s of X to dist_a (num_a) and dist_b (num_b).
   void Predict(const Signal& X, int s, float* dist_a, float* dist_b) const;
+  /// The same on a signal laid out by PadSignal (the classification's hot loop): the trees are
+  /// walked in a flat copy (16-byte split records in one array, leaf histograms already
+  /// averaged in another), the features read from the padded signal.
+  void Predict(const PaddedSignal& X, int s, float* dist_a, float* dist_b) const;
+  /// Points s .. s + count - 1 at once (several traversals interleaved; the same sums as
+  /// Predict on each point in turn): dist_a (num_a) pools the label-a histograms over all the
+  /// points, dist_b (count x num_b, or null) gets each point's label-b histogram.
+  void PredictRange(const PaddedSignal& X, int s, int count, float* dist_a, float* dist_b) const;
+  /// Lays X out for the fast Predict, padded by the largest offset of any split (reuses `out`'s
+  /// storage: no allocation once it has grown to the signal's size).
+  void PadSignal(const Signal& X, PaddedSignal& out) const;
+  int max_offset() const { return max_offset_; }  // largest |u1|, |u2| of any split
 
   int num_a() const { return num_a_; }
   int num_b() const { return num_b_; }
@@ -86,8 +111,25 @@ class Forest {
   static Forest Load(const std::string& path);
 
  private:
+  // The flat copy of trees_ for the fast Predict (Flatten, after Train and FromJson): per tree
+  // its nodes in depth-first order, so a split's left child is the next record.
+  // A leaf is a record that leads to itself (o1 = o2 = 0, threshold 0: the test fails, `right`
+  // is the record), so traversals can step in lockstep for a tree's depth without branches.
+  struct FlatNode {
+    int32_t o1 = 0, o2 = 0;  // 3 * u + axis: offsets into the padded signal from point s
+    float threshold = 0;     // left (the next record) when X[o1] - X[o2] < threshold
+    int32_t right = 0;       // the right child's record (a leaf: itself)
+  };
+  void Flatten();
+
   std::vector<Tree> trees_;
   int num_a_ = 0, num_b_ = 0;
+  std::vector<FlatNode> flat_;
+  std::vector<int32_t> roots_;         // each tree's first record in flat_
+  std::vector<int32_t> depth_;         // each tree's depth (splits on its longest path)
+  std::vector<int32_t> leaf_of_;       // per record: its leaf's index (-1: a split)
+  std::vector<float> leaf_a_, leaf_b_; // per leaf num_a / num_b values, times 1 / trees
+  int max_offset_ = 0;
 };
 
 }  // namespace ff::forest

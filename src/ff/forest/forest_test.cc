@@ -105,6 +105,68 @@ TEST(Forest, JointTrainingLearnsBothLabelsAndRoundTrips) {
   }
 }
 
+TEST(Forest, FlatPredictionMatchesTheTrees) {
+  // The fast path (padded signal, flat records, several points in lockstep) against the
+  // reference walk of the trees, on training and JSON-loaded forests, for signals shorter than
+  // the largest offset too (the padding wraps several times around).
+  const Toy toy = MakeToy(4);
+  ForestOptions o;
+  o.trees = 4;
+  o.max_depth = 12;
+  o.switch_depth = 4;
+  o.max_offset = 30;
+  o.num_a = o.num_b = 2;
+  Forest trained;
+  trained.Train(toy.signals, toy.train, o);
+  ASSERT_GT(trained.max_offset(), 5);
+  ASSERT_LE(trained.max_offset(), 30);
+  const Forest loaded = Forest::FromJson(trained.ToJson(), "test");
+  EXPECT_EQ(loaded.max_offset(), trained.max_offset());
+  std::mt19937_64 rng(9);
+  std::normal_distribution<float> g(0, 1);
+  for (const int n : {200, 37, 7, 1}) {
+    Signal X(n);
+    for (auto& p : X) p = Eigen::Vector3f(g(rng), g(rng), g(rng));
+    for (const Forest* f : {static_cast<const Forest*>(&trained), &loaded}) {
+      PaddedSignal padded;
+      f->PadSignal(X, padded);
+      ASSERT_EQ(padded.n, n);
+      EXPECT_EQ(padded.point(0)[0], X[0].x());
+      EXPECT_EQ(padded.point(-1)[2], X[n - 1].z());  // wrapped
+      float pooled_ref[2] = {0, 0};
+      std::vector<float> per_point(2 * n, 0.f);
+      for (int s = 0; s < n; ++s) {
+        float a_ref[2] = {0, 0}, b_ref[2] = {0, 0}, a[2] = {0, 0}, b[2] = {0, 0};
+        f->Predict(X, s, a_ref, b_ref);
+        f->Predict(padded, s, a, b);
+        for (int i = 0; i < 2; ++i) {
+          EXPECT_FLOAT_EQ(a[i], a_ref[i]) << n << " " << s;
+          EXPECT_FLOAT_EQ(b[i], b_ref[i]) << n << " " << s;
+          pooled_ref[i] += a_ref[i];
+        }
+      }
+      float pooled[2] = {0, 0};
+      f->PredictRange(padded, 0, n, pooled, per_point.data());
+      for (int s = 0; s < n; ++s) {
+        float b_ref[2] = {0, 0};
+        f->Predict(X, s, nullptr, b_ref);
+        EXPECT_FLOAT_EQ(per_point[2 * s], b_ref[0]);
+        EXPECT_FLOAT_EQ(per_point[2 * s + 1], b_ref[1]);
+      }
+      EXPECT_NEAR(pooled[0], pooled_ref[0], 1e-4f * n);
+      EXPECT_NEAR(pooled[1], pooled_ref[1], 1e-4f * n);
+    }
+  }
+  // A signal padded for another (smaller) forest is refused.
+  PaddedSignal thin;
+  thin.xyz.assign(3 * 10, 0.f);
+  thin.n = 10;
+  thin.pad = 0;
+  float a[2] = {0, 0};
+  EXPECT_THROW(trained.Predict(thin, 0, a, nullptr), Error);
+  EXPECT_THROW(trained.PredictRange(thin, 5, 6, a, nullptr), Error);
+}
+
 TEST(Forest, ResampleClosedGivesEvenSteps) {
   // A 10 x 10 cm square walked by its 4 corners, resampled every 1 cm: 40 points 1 cm apart.
   const std::vector<Eigen::Vector3f> square = {
@@ -114,6 +176,24 @@ TEST(Forest, ResampleClosedGivesEvenSteps) {
   for (size_t i = 0; i < s.size(); ++i) {
     const float d = (s[(i + 1) % s.size()] - s[i]).norm();
     EXPECT_NEAR(d, 0.01f, 1e-5f) << i;
+  }
+  // Into a reused output, with the segment each point lies on (a corner ends one side and
+  // starts the next: either).
+  Signal again(3, Eigen::Vector3f::Ones());
+  std::vector<int> segment;
+  ResampleClosed(square, 0.01f, again, &segment);
+  ASSERT_EQ(again.size(), s.size());
+  ASSERT_EQ(segment.size(), s.size());
+  for (size_t i = 0; i < s.size(); ++i) {
+    EXPECT_EQ(again[i], s[i]);
+    const int side = static_cast<int>(i / 10);
+    EXPECT_TRUE(segment[i] == side || (i % 10 == 0 && segment[i] == (side + 3) % 4))
+        << i << " on " << segment[i];
+    const Eigen::Vector3f a = square[segment[i]], b = square[(segment[i] + 1) % 4];
+    const float t = (s[i] - a).dot(b - a) / (b - a).squaredNorm();
+    EXPECT_GE(t, -1e-5f);
+    EXPECT_LE(t, 1 + 1e-5f);
+    EXPECT_LT((a + t * (b - a) - s[i]).norm(), 1e-6f);
   }
 }
 

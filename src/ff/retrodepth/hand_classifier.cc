@@ -306,6 +306,15 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
                                         const std::vector<int>& labels,
                                         const std::vector<float>& probability, int mode_window,
                                         int min_run, int curvature_offset) {
+  std::vector<Fingertip> out;
+  LocateFingertips(signal, labels, probability, mode_window, min_run, curvature_offset, out);
+  return out;
+}
+
+void LocateFingertips(const forest::Signal& signal, const std::vector<int>& labels,
+                      const std::vector<float>& probability, int mode_window, int min_run,
+                      int curvature_offset, std::vector<Fingertip>& out) {
+  out.clear();
   const int n = static_cast<int>(signal.size());
   FF_CHECK(static_cast<int>(labels.size()) == n && static_cast<int>(probability.size()) == n,
            "LocateFingertips: ", labels.size(), " labels and ", probability.size(),
@@ -317,12 +326,12 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
     FF_CHECK(l >= 0 && l < kNumFingertipLabels, "LocateFingertips: label ", l, " outside [0, ",
              static_cast<int>(kNumFingertipLabels), ")");
   }
-  std::vector<Fingertip> out;
-  if (n < 3) return out;
+  if (n < 3) return;
   // 1. Running mode along the closed contour (ties keep the point's own label, else the
   //    smaller label).
   const int h = std::min(mode_window / 2, (n - 1) / 2);
-  std::vector<int> filtered(n);
+  thread_local std::vector<int> filtered;
+  filtered.resize(n);
   for (int i = 0; i < n; ++i) {
     std::array<int, kNumFingertipLabels> count{};
     for (int k = -h; k <= h; ++k) ++count[labels[((i + k) % n + n) % n]];
@@ -379,7 +388,6 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
     t.probability = r.probability;
     out.push_back(t);
   }
-  return out;
 }
 
 HandFrameCues ComputeHandFrameCues(const forest::Signal& signal, int thumb_index) {
@@ -387,10 +395,12 @@ HandFrameCues ComputeHandFrameCues(const forest::Signal& signal, int thumb_index
   const int n = static_cast<int>(signal.size());
   if (n < 16 || thumb_index >= n) return cues;
   // Palm plane: least squares, then again without the points far from the first fit.
-  std::vector<uint8_t> use(n, 1);
+  thread_local std::vector<uint8_t> use;
+  thread_local std::vector<double> dist, sorted;
+  use.assign(n, 1);
+  dist.resize(n);
   Eigen::Vector3d c = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::UnitZ();
   Eigen::Matrix3d axes = Eigen::Matrix3d::Identity();
-  std::vector<double> dist(n);
   for (int pass = 0; pass < 2; ++pass) {
     c.setZero();
     int m = 0;
@@ -411,7 +421,7 @@ HandFrameCues ComputeHandFrameCues(const forest::Signal& signal, int thumb_index
     if (normal.dot(c) > 0) normal = -normal;  // toward the camera at the origin
     for (int i = 0; i < n; ++i) dist[i] = std::abs(normal.dot(signal[i].cast<double>() - c));
     if (pass == 0) {
-      std::vector<double> sorted = dist;
+      sorted.assign(dist.begin(), dist.end());
       std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
       const double band = std::max(0.004, 2 * sorted[n / 2]);
       for (int i = 0; i < n; ++i) use[i] = dist[i] <= band;
@@ -487,13 +497,27 @@ double StumpThreshold(const std::vector<double>& v, const std::vector<int>& y) {
 }  // namespace
 
 forest::Signal HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m) {
-  std::vector<Eigen::Vector3f> valid;
-  valid.reserve(contour.size());
-  for (const Eigen::Vector3f& p : contour) {
-    if (p.allFinite()) valid.push_back(p);
+  forest::Signal out;
+  HandSignal(contour, step_m, out);
+  return out;
+}
+
+void HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m, forest::Signal& out,
+                std::vector<int>* source) {
+  thread_local std::vector<Eigen::Vector3f> valid;
+  thread_local std::vector<int> index;  // of each finite point in `contour`
+  valid.clear();
+  index.clear();
+  for (int i = 0; i < static_cast<int>(contour.size()); ++i) {
+    if (!contour[i].allFinite()) continue;
+    valid.push_back(contour[i]);
+    index.push_back(i);
   }
-  if (valid.size() < 2) return valid;
-  return forest::ResampleClosed(valid, step_m);
+  // Fewer than 2 points: copied as they are.
+  forest::ResampleClosed(valid, step_m, out, source);
+  if (source) {
+    for (int& k : *source) k = index[k];
+  }
 }
 
 void HandClassifier::Train(const std::vector<HandContourExample>& examples,
@@ -597,69 +621,106 @@ void HandClassifier::Train(const std::vector<HandContourExample>& examples,
 }
 
 HandClassification HandClassifier::Classify(const std::vector<Eigen::Vector3f>& contour) const {
-  HandClassification out = ClassifyForest(contour);
-  if (out.state < 0 || !resolver_.enabled) return out;
+  HandClassification out;
+  Classify(contour, out);
+  return out;
+}
+
+namespace {
+
+// Empties `out` to "no contour" keeping the storage of its vectors.
+void ResetClassification(HandClassification& out) {
+  out.state = -1;
+  out.posture.clear();
+  out.side = sim::Handedness::kRight;
+  out.state_probability = out.right_probability = 0;
+  out.resolved = false;
+  out.cues = HandFrameCues{};
+  out.state_distribution.clear();
+  out.points = 0;
+  out.point_labels.clear();
+  out.point_label_probability.clear();
+  out.fingertips.clear();
+}
+
+}  // namespace
+
+void HandClassifier::Classify(const std::vector<Eigen::Vector3f>& contour,
+                              HandClassification& out) const {
+  FF_CHECK(trained(), "HandClassifier::Classify: the classifier is not trained");
+  thread_local forest::Signal signal;
+  thread_local std::vector<int> source;
+  HandSignal(contour, step_m_, signal, &source);
+  ClassifyForest(contour, signal, source, out);
+  if (out.state < 0 || !resolver_.enabled) return;
   // The pair's four states together against each other posture's two.
   const std::vector<float>& d = out.state_distribution;
   const int a = resolver_.posture_a, b = resolver_.posture_b;
   const float pair = d[2 * a] + d[2 * a + 1] + d[2 * b] + d[2 * b + 1];
   for (int p = 0; p < static_cast<int>(postures_.size()); ++p) {
-    if (p != a && p != b && d[2 * p] + d[2 * p + 1] >= pair) return out;
+    if (p != a && p != b && d[2 * p] + d[2 * p + 1] >= pair) return;
   }
-  out.cues = ComputeHandFrameCues(HandSignal(contour, step_m_));
+  out.cues = ComputeHandFrameCues(signal);
   const int state = resolver_.Resolve(out.cues);
-  if (state < 0) return out;
+  if (state < 0) return;
   out.resolved = true;
   out.state = state;
   out.posture = postures_[state / 2];
   out.side = state % 2 == 1 ? sim::Handedness::kRight : sim::Handedness::kLeft;
   out.state_probability = out.state_distribution[state];
-  return out;
 }
 
-HandClassification HandClassifier::ClassifyForest(
-    const std::vector<Eigen::Vector3f>& contour) const {
-  FF_CHECK(trained(), "HandClassifier::Classify: the classifier is not trained");
-  HandClassification out;
-  const forest::Signal s = HandSignal(contour, step_m_);
-  if (s.size() < 8) return out;
+void HandClassifier::ClassifyForest(const std::vector<Eigen::Vector3f>& contour,
+                                    const forest::Signal& s, const std::vector<int>& source,
+                                    HandClassification& out) const {
+  ResetClassification(out);
+  if (s.size() < 8) return;
   const int S = forest_.num_a();
   const int n = static_cast<int>(s.size());
-  std::vector<float> dist(S, 0.f);
+  thread_local forest::PaddedSignal padded;
+  forest_.PadSignal(s, padded);
+  std::vector<float>& dist = out.state_distribution;
+  dist.assign(S, 0.f);
   out.point_labels.resize(n);
   out.point_label_probability.resize(n);
+  thread_local std::vector<float> tips;  // n x fingertip labels
+  tips.assign(static_cast<size_t>(n) * kNumFingertipLabels, 0.f);
+  forest_.PredictRange(padded, 0, n, dist.data(), tips.data());
   for (int i = 0; i < n; ++i) {
-    std::array<float, kNumFingertipLabels> tip{};
-    forest_.Predict(s, i, dist.data(), tip.data());
-    const int l = static_cast<int>(std::max_element(tip.begin(), tip.end()) - tip.begin());
+    const float* tip = tips.data() + static_cast<size_t>(i) * kNumFingertipLabels;
+    const int l = static_cast<int>(std::max_element(tip, tip + kNumFingertipLabels) - tip);
     out.point_labels[i] = l;
     out.point_label_probability[i] = tip[l];
   }
-  out.fingertips = LocateFingertips(s, out.point_labels, out.point_label_probability, mode_window_,
-                                    min_run_, curvature_offset_);
-  for (Fingertip& t : out.fingertips) {  // the caller's point nearest the resampled tip
-    float d_best = std::numeric_limits<float>::infinity();
-    for (int i = 0; i < static_cast<int>(contour.size()); ++i) {
-      if (!contour[i].allFinite()) continue;
-      const float d = (contour[i] - t.position_m).squaredNorm();
-      if (d < d_best) d_best = d, t.index = i;
-    }
+  LocateFingertips(s, out.point_labels, out.point_label_probability, mode_window_, min_run_,
+                   curvature_offset_, out.fingertips);
+  // The caller's point nearest the resampled tip: the nearer end of the contour segment the tip
+  // lies on (its start, or the next finite point around the contour).
+  const int m = static_cast<int>(contour.size());
+  for (Fingertip& t : out.fingertips) {
+    const int a = source[t.signal_index];
+    int b = (a + 1) % m;
+    while (b != a && !contour[b].allFinite()) b = (b + 1) % m;
+    t.index = (contour[b] - t.position_m).squaredNorm() < (contour[a] - t.position_m).squaredNorm()
+                  ? b
+                  : a;
   }
   double sum = 0, right = 0;
   for (int k = 0; k < S; ++k) {
     sum += dist[k];
     if (k % 2 == 1) right += dist[k];
   }
-  if (!(sum > 0)) return HandClassification{};
+  if (!(sum > 0)) {
+    ResetClassification(out);
+    return;
+  }
   for (float& v : dist) v = static_cast<float>(v / sum);
   out.state = static_cast<int>(std::max_element(dist.begin(), dist.end()) - dist.begin());
   out.posture = postures_[out.state / 2];
   out.side = out.state % 2 == 1 ? sim::Handedness::kRight : sim::Handedness::kLeft;
   out.state_probability = dist[out.state];
   out.right_probability = right / sum;
-  out.state_distribution = std::move(dist);
   out.points = n;
-  return out;
 }
 
 std::vector<std::string> HandClassifier::states() const {

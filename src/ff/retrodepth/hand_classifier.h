@@ -148,6 +148,10 @@ std::vector<Fingertip> LocateFingertips(const forest::Signal& signal,
                                         const std::vector<int>& labels,
                                         const std::vector<float>& probability, int mode_window,
                                         int min_run, int curvature_offset);
+/// The same into `out` (cleared; its storage is reused).
+void LocateFingertips(const forest::Signal& signal, const std::vector<int>& labels,
+                      const std::vector<float>& probability, int mode_window, int min_run,
+                      int curvature_offset, std::vector<Fingertip>& out);
 
 /// 3D cues of a hand contour in a hand-aligned frame, for the open hand looking down / up: a
 /// left hand looking up and a right hand looking down have the same 2D outline (mirror images
@@ -267,6 +271,9 @@ class HandClassifier {
   /// (their `index` refers to `contour`). A contour shorter than 8 resampled points gives
   /// state -1 and no fingertips.
   HandClassification Classify(const std::vector<Eigen::Vector3f>& contour) const;
+  /// The same into `out`, reusing its storage (per frame: no allocation once the buffers have
+  /// grown; the working buffers are per thread). Safe to call from several threads at once.
+  void Classify(const std::vector<Eigen::Vector3f>& contour, HandClassification& out) const;
 
   static int StateIndex(int posture, sim::Handedness side) {
     return 2 * posture + (side == sim::Handedness::kRight ? 1 : 0);
@@ -292,11 +299,18 @@ class HandClassifier {
   FingertipLabelOptions labels_;
   int mode_window_ = 3, min_run_ = 2, curvature_offset_ = 3;
   MirrorPairResolver resolver_;
-  HandClassification ClassifyForest(const std::vector<Eigen::Vector3f>& contour) const;
+  // The forest's part of Classify on the resampled contour `s`.
+  void ClassifyForest(const std::vector<Eigen::Vector3f>& contour, const forest::Signal& s,
+                      const std::vector<int>& source, HandClassification& out) const;
 };
 
 /// The 3D contour without NaN points, resampled every `step_m` along its arc length.
 forest::Signal HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m);
+/// The same into `out` (its storage is reused; a per-thread buffer holds the finite points);
+/// `source`, when given, gets for each resampled point the index into `contour` of the finite
+/// point that starts the segment it lies on.
+void HandSignal(const std::vector<Eigen::Vector3f>& contour, float step_m, forest::Signal& out,
+                std::vector<int>* source = nullptr);
 
 /// A test hand: the pose (placed over the sheet), the user's hand and the true posture.
 struct HandTestPose {

@@ -4,6 +4,7 @@
 // rendered stereo pipeline); file round trip; the pose-file reader; bad input.
 #include "ff/retrodepth/hand_classifier.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -367,6 +368,42 @@ TEST(HandClassifier, ClassifiesUnseenProjectedPoses) {
   for (size_t i = 0; i < with_nan.size(); i += 10) with_nan[i].setConstant(NAN);
   EXPECT_GE(c.Classify(with_nan).state, 0);
   EXPECT_EQ(c.Classify({Eigen::Vector3f(0, 0, 0.4f), Eigen::Vector3f(0.001f, 0, 0.4f)}).state, -1);
+
+  // Classify into a reused result (the per-frame form) gives what a fresh result gets, also
+  // after a contour too short to classify and one with NaN points; the per-point labels are the
+  // reference walk of the trees' (Forest::Predict on the resampled contour).
+  HandClassification reused;
+  std::vector<std::vector<Eigen::Vector3f>> contours = {
+      test_ex[0].points, {Eigen::Vector3f(0, 0, 0.4f), Eigen::Vector3f(0.001f, 0, 0.4f)},
+      with_nan};
+  for (int k = 1; k < 6; ++k) contours.push_back(test_ex[k * 5].points);
+  for (const std::vector<Eigen::Vector3f>& points : contours) {
+    c.Classify(points, reused);
+    const HandClassification fresh = c.Classify(points);
+    ASSERT_EQ(reused.state, fresh.state);
+    EXPECT_EQ(reused.posture, fresh.posture);
+    EXPECT_EQ(reused.resolved, fresh.resolved);
+    EXPECT_EQ(reused.points, fresh.points);
+    EXPECT_EQ(reused.state_distribution, fresh.state_distribution);
+    EXPECT_EQ(reused.point_labels, fresh.point_labels);
+    ASSERT_EQ(reused.fingertips.size(), fresh.fingertips.size());
+    for (size_t t = 0; t < fresh.fingertips.size(); ++t) {
+      EXPECT_EQ(reused.fingertips[t].index, fresh.fingertips[t].index);
+      ASSERT_GE(fresh.fingertips[t].index, 0);
+      EXPECT_TRUE(points[fresh.fingertips[t].index].allFinite());
+      EXPECT_LT((points[fresh.fingertips[t].index] - fresh.fingertips[t].position_m).norm(),
+                0.004f);
+    }
+    if (fresh.state < 0) continue;
+    const forest::Signal sig = HandSignal(points, c.step_m());
+    ASSERT_EQ(sig.size(), fresh.point_labels.size());
+    for (size_t i = 0; i < sig.size(); ++i) {
+      std::array<float, kNumFingertipLabels> tip{};
+      c.forest().Predict(sig, static_cast<int>(i), nullptr, tip.data());
+      EXPECT_EQ(fresh.point_labels[i],
+                static_cast<int>(std::max_element(tip.begin(), tip.end()) - tip.begin()));
+    }
+  }
 }
 
 TEST(HandClassifier, ScoresRenderedPairsThroughThePipeline) {

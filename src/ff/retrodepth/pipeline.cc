@@ -33,12 +33,13 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The hulls of all outer bright contours, added into one mask.
-void HullMask(const std::vector<contour::Contour>& widgets, int w, int h, int erode_px,
-              Image<uint8_t>& mask) {
+// The hulls of all outer bright contours (`widget(i)`, i < count), added into one mask.
+template <typename Widget>
+void HullMask(int count, Widget&& widget, int w, int h, int erode_px, Image<uint8_t>& mask) {
   mask.resize(w, h);
   mask.fill(0);
-  for (const contour::Contour& c : widgets) {
+  for (int i = 0; i < count; ++i) {
+    const contour::Contour& c = widget(i);
     if (!c.hole) contour::ConvexHullMask(c, w, h, erode_px, mask, true);
   }
 }
@@ -65,7 +66,7 @@ RetroDepth::RetroDepth(const Intrinsics& rectified, double baseline_m,
   options_.Check();
 }
 
-void RetroDepth::Pass(const std::vector<contour::Contour>& left,
+void RetroDepth::Pass(std::vector<contour::Contour>& left,
                       const std::vector<contour::Contour>& right, std::vector<Contour3D>& out) {
   contour::MatchContours(left, right, rectified_.height, options_.stereo, scratch_, disparities_);
   const float fb = static_cast<float>(rectified_.fx * baseline_m_);
@@ -73,7 +74,7 @@ void RetroDepth::Pass(const std::vector<contour::Contour>& left,
   out.resize(left.size());
   for (size_t c = 0; c < left.size(); ++c) {
     Contour3D& o = out[c];
-    o.contour = left[c];
+    std::swap(o.contour, left[c]);  // no copy: `left` is traced anew next time
     const std::vector<float>& d = disparities_.disparity[c];
     const int n = o.contour.size();
     o.depth_m.resize(n);
@@ -125,10 +126,20 @@ void RetroDepth::Process(ImageView<const uint8_t> left, ImageView<const uint8_t>
   // 2. Foreground pass: dark silhouettes inside each widget's convex hull.
   t0 = std::chrono::steady_clock::now();
   ForBothViews([&](int view) {
-    std::vector<contour::Contour>& contours = view == 0 ? left_ : right_;
     Image<uint8_t>& mask = view == 0 ? mask_left_ : mask_right_;
-    HullMask(contours, w, h, options_.hull_erode_px, mask);
-    contour::TraceContours(view == 0 ? left : right, mask, options_.foreground, contours);
+    if (view == 0) {  // the left view's widget contours went into out.widgets
+      HullMask(
+          static_cast<int>(out.widgets.size()),
+          [&](int i) -> const contour::Contour& { return out.widgets[i].contour; }, w, h,
+          options_.hull_erode_px, mask);
+    } else {
+      HullMask(
+          static_cast<int>(right_.size()),
+          [&](int i) -> const contour::Contour& { return right_[i]; }, w, h,
+          options_.hull_erode_px, mask);
+    }
+    contour::TraceContours(view == 0 ? left : right, mask, options_.foreground,
+                           view == 0 ? left_ : right_);
   });
   Pass(left_, right_, out.foreground);
   out.foreground_ms = MsSince(t0);

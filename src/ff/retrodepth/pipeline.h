@@ -63,7 +63,8 @@ class RetroDepth {
   const RetroDepthOptions& options() const { return options_; }
 
  private:
-  void Pass(const std::vector<contour::Contour>& left, const std::vector<contour::Contour>& right,
+  // Matches `left` against `right` into `out`; `left`'s contours are moved into `out`.
+  void Pass(std::vector<contour::Contour>& left, const std::vector<contour::Contour>& right,
             std::vector<Contour3D>& out);
 
   Intrinsics rectified_;

@@ -37,6 +37,47 @@ nlohmann::json Xyz(const Eigen::Vector3d& v, double scale) {
   return {{"x", v.x() * scale}, {"y", v.y() * scale}, {"z", v.z() * scale}};
 }
 
+// Per target: the mean error (the part of the spread that depends on where the target is) and
+// the root mean square of the errors about it (the trial-to-trial part), mm.
+nlohmann::json PerTargetJson(const SystemTaskStats& s) {
+  std::vector<Eigen::Vector3d> sum, sq;
+  std::vector<int> count;
+  for (size_t k = 0; k < s.errors.size() && k < s.targets.size(); ++k) {
+    const size_t t = static_cast<size_t>(s.targets[k]);
+    if (t >= sum.size()) {
+      sum.resize(t + 1, Eigen::Vector3d::Zero());
+      sq.resize(t + 1, Eigen::Vector3d::Zero());
+      count.resize(t + 1, 0);
+    }
+    sum[t] += s.errors[k];
+    sq[t] += s.errors[k].cwiseAbs2();
+    ++count[t];
+  }
+  nlohmann::json means = nlohmann::json::array();
+  Eigen::Vector3d m_sum = Eigen::Vector3d::Zero(), m_sq = Eigen::Vector3d::Zero(),
+                  within = Eigen::Vector3d::Zero();
+  int targets = 0, n = 0;
+  for (size_t t = 0; t < count.size(); ++t) {
+    if (count[t] == 0) {
+      means.push_back(nullptr);
+      continue;
+    }
+    const Eigen::Vector3d m = sum[t] / count[t];
+    means.push_back(Xyz(m, 1000));
+    m_sum += m;
+    m_sq += m.cwiseAbs2();
+    within += sq[t] - count[t] * m.cwiseAbs2();
+    ++targets;
+    n += count[t];
+  }
+  if (targets == 0) return nullptr;
+  const Eigen::Vector3d mean = m_sum / targets;
+  const Eigen::Vector3d between = (m_sq / targets - mean.cwiseAbs2()).cwiseMax(0).cwiseSqrt();
+  return {{"mean_error_mm", means},
+          {"between_targets_sd_mm", Xyz(between, 1000)},
+          {"within_target_sd_mm", Xyz((within / n).cwiseMax(0).cwiseSqrt(), 1000)}};
+}
+
 nlohmann::json StatsJson(const SystemTaskStats& s, bool touch) {
   int far = 0;
   for (const Eigen::Vector3d& e : s.errors) far += e.norm() > 0.03;
@@ -46,7 +87,19 @@ nlohmann::json StatsJson(const SystemTaskStats& s, bool touch) {
                       {"size95_cm", Xyz(s.size95_m, 100)},
                       {"mean_abs_error_mm", Xyz(s.mean_abs_m, 1000)},
                       {"bias_mm", Xyz(s.bias_m, 1000)}};
-  if (touch) j["touch_detected"] = s.touch_detected;
+  if (touch) {
+    j["touch_detected"] = s.touch_detected;
+    // Every trial's error (found trials, in order) with its target, and the split of the
+    // spread into a per-target part and a trial-to-trial part.
+    nlohmann::json trials = nlohmann::json::array();
+    for (size_t k = 0; k < s.errors.size(); ++k) {
+      const Eigen::Vector3d e = 1000 * s.errors[k];
+      trials.push_back({k < s.targets.size() ? s.targets[k] : -1, e.x(), e.y(), e.z()});
+    }
+    j["errors_mm"] = trials;
+    j["errors_mm_columns"] = {"target", "x", "y", "z"};
+    j["per_target"] = PerTargetJson(s);
+  }
   return j;
 }
 
@@ -451,9 +504,11 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
             Eigen::Vector3d calibrated = error;
             calibrated.head<2>() -= result.touch_xy_offset_m[s];
             result.touch_xy_calibrated[s].errors.push_back(calibrated);
+            result.touch_xy_calibrated[s].targets.push_back(static_cast<int>(target));
             ++result.touch_xy_calibrated[s].found;
           }
           stats[s].errors.push_back(error);
+          stats[s].targets.push_back(static_cast<int>(target));
         }
       }
     }

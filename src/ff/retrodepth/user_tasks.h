@@ -125,6 +125,7 @@ struct SystemTaskStats {
   int touch_detected = 0;  // touch task: estimates within TouchOptions::down_m of contact
   std::vector<Eigen::Vector3d> errors;  // estimate - target, table frame, m (found trials;
                                         // touch: see above)
+  std::vector<int> targets;             // the target of each error (index into the task's)
   Eigen::Vector3d size95_m = Eigen::Vector3d::Constant(NAN);  // TargetSize95(errors)
   Eigen::Vector3d mean_abs_m = Eigen::Vector3d::Constant(NAN);
   Eigen::Vector3d bias_m = Eigen::Vector3d::Constant(NAN);    // mean error

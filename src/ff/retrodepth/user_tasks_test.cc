@@ -119,8 +119,44 @@ TEST(UserTasks, SmallRunOfBothTasks) {
   const nlohmann::json j = ToJson(r, o);
   EXPECT_TRUE(j["target_size_95_cm"]["retrodepth"].contains("x"));
   EXPECT_TRUE(j["touch_bounds_95_cm"]["kinectlight"].contains("z"));
+  for (const char* system : {"retrodepth", "kinectlight"}) {
+    const nlohmann::json& t = j["user_tasks"]["touch"][system];
+    ASSERT_EQ(t["errors_mm"].size(), static_cast<size_t>(t["found"].get<int>())) << system;
+    for (const auto& e : t["errors_mm"]) {
+      EXPECT_GE(e[0].get<int>(), 0);
+      EXPECT_LT(e[0].get<int>(), 4);
+    }
+  }
   const Image<Rgb8> plot = PlotUserTasks(r);
   EXPECT_EQ(plot.height(), 360);
+}
+
+// The per-trial touch errors in the JSON and their split into a per-target mean (where the
+// target is) and the spread about it (trial to trial).
+TEST(UserTasks, TouchErrorsSplitIntoPerTargetAndTrialParts) {
+  UserTaskResult r;
+  SystemTaskStats& s = r.touch[0];
+  // Target 0: z = 1, 3 mm; target 1: z = 5, 7 mm (x, y = 0): means 2 and 6 mm, 2 mm apart from
+  // their mean of 4 (between), 1 mm about each (within).
+  const double z[4] = {0.001, 0.003, 0.005, 0.007};
+  for (int k = 0; k < 4; ++k) {
+    s.errors.emplace_back(0, 0, z[k]);
+    s.targets.push_back(k / 2);
+  }
+  s.trials = s.found = 4;
+  const nlohmann::json j = ToJson(r, UserTaskOptions{});
+  const nlohmann::json& t = j["user_tasks"]["touch"]["retrodepth"];
+  ASSERT_EQ(t["errors_mm"].size(), 4u);
+  EXPECT_EQ(t["errors_mm"][3][0].get<int>(), 1);
+  EXPECT_NEAR(t["errors_mm"][3][3].get<double>(), 7.0, 1e-9);
+  const nlohmann::json& p = t["per_target"];
+  EXPECT_NEAR(p["mean_error_mm"][0]["z"].get<double>(), 2.0, 1e-9);
+  EXPECT_NEAR(p["mean_error_mm"][1]["z"].get<double>(), 6.0, 1e-9);
+  EXPECT_NEAR(p["between_targets_sd_mm"]["z"].get<double>(), 2.0, 1e-9);
+  EXPECT_NEAR(p["within_target_sd_mm"]["z"].get<double>(), 1.0, 1e-9);
+  EXPECT_NEAR(p["within_target_sd_mm"]["x"].get<double>(), 0.0, 1e-12);
+  // No found trial: no split.
+  EXPECT_TRUE(j["user_tasks"]["touch"]["kinectlight"]["per_target"].is_null());
 }
 
 }  // namespace
