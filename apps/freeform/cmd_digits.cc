@@ -4,6 +4,7 @@
 #include <iostream>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "commands.h"
 #include "ff/core/error.h"
@@ -60,6 +61,7 @@ void AddDigitsCommand(CLI::App& app) {
   struct EvalArgs {
     digits::DigitsEvalOptions options;
     long long seed = 1;
+    std::vector<long long> seeds;
     bool no_limits = false, no_noise = false;
   };
   auto eval = std::make_shared<EvalArgs>();
@@ -73,11 +75,21 @@ void AddDigitsCommand(CLI::App& app) {
   eval_cmd->add_option("--limit-duration", eval->options.limit_duration_s,
                        "Length of each limit study's sequence, seconds")
       ->capture_default_str();
+  eval_cmd->add_option("--seeds", eval->seeds,
+                       "Several sequences, e.g. 1,2,3 (instead of --seed): summary.json pools their frames and "
+                       "lists each under per_seed")
+      ->delimiter(',')
+      ->excludes("--seed");
   eval_cmd->add_flag("--no-limits", eval->no_limits, "Skip the limit studies");
   eval_cmd->add_flag("--no-noise", eval->no_noise, "Render without sensor noise and blur");
   eval_cmd->callback([eval] {
     FF_CHECK(eval->seed >= 0, "--seed must be >= 0, got ", eval->seed);
     eval->options.seed = static_cast<uint64_t>(eval->seed);
+    eval->options.seeds.clear();
+    for (long long s : eval->seeds) {
+      FF_CHECK(s >= 0, "--seeds must be >= 0, got ", s);
+      eval->options.seeds.push_back(static_cast<uint64_t>(s));
+    }
     eval->options.limits = !eval->no_limits;
     if (eval->no_noise) eval->options.sensor.noise = eval->options.sensor.blur = false;
     const nlohmann::json j = digits::RunDigitsEval(eval->options);

@@ -131,6 +131,12 @@ ff_cli_test(digits_run_bad_weights ARGS "digits|run|--input|builtin|--lambda-led
             STDERR "${E}ik: lambda_led and lambda_las" NO_FILE ${S}/digits_w)
 ff_cli_test(digits_run_missing_input ARGS "digits|run|--input|${S}/nope.json|--out|${S}/digits_nope"
             STDERR "${E}.*nope.json" NO_FILE ${S}/digits_nope)
+ff_cli_test(digits_eval_repeated_seed ARGS "digits|eval|--seeds|3,3|--no-limits|--out|${S}/digits_seeds_rep"
+            STDERR "${E}digits eval: seed 3 is listed twice in --seeds" NO_FILE ${S}/digits_seeds_rep)
+ff_cli_test(digits_eval_negative_seeds ARGS "digits|eval|--seeds|1,-2|--no-limits|--out|${S}/digits_seeds_neg"
+            STDERR "${E}--seeds must be >= 0, got -2" NO_FILE ${S}/digits_seeds_neg)
+ff_cli_test(digits_eval_two_seeds ARGS "digits|eval|--seeds|1,2|--duration|0.05|--no-limits|--calibration-views|6|--out|${S}/digits_seeds"
+            RC 0 STDOUT "\"per_seed\".*\"seed\": 1,.*\"seed\": 2,.*\"seeds\"" REQUIRE ${S})
 ff_cli_test(digits_run_small ARGS "digits|run|--input|builtin|--duration|0.2|--calibration-views|6|--out|${S}/digits_ok"
             RC 0 STDOUT "\"overlays\": 2" REQUIRE ${S})
 

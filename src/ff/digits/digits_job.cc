@@ -33,6 +33,11 @@ struct ErrorAcc {
         sum[f][s] += std::abs(est.angles[f][kSlotAngle[f][s]] - truth.angles[f][kSlotAngle[f][s]]) / kDeg;
     ++frames;
   }
+  void Merge(const ErrorAcc& o) {
+    for (int f = 0; f < sim::kNumFingers; ++f)
+      for (int s = 0; s < 3; ++s) sum[f][s] += o.sum[f][s];
+    frames += o.frames;
+  }
   double Joint(int f, int s) const { return frames ? sum[f][s] / frames : 0.0; }
   double Mean(int slot) const {  // slot 2: DIP of the four fingers only
     double m = 0;
@@ -66,6 +71,38 @@ struct Stats {
   std::array<double, sim::kNumFingers> laser_error_m_sum{};
   std::array<int, sim::kNumFingers> laser_both{}, laser_missed{}, laser_spurious{};
   ErrorAcc fk_exact, ik_exact;
+  // Pools another sequence's figures into these (every sum and count added: the pooled means
+  // are over all frames of both).
+  void Merge(const Stats& o) {
+    ik.Merge(o.ik);
+    fk.Merge(o.fk);
+    gestures_scored += o.gestures_scored;
+    gestures_correct += o.gestures_correct;
+    for (const auto& [name, acc] : o.per_posture) {
+      auto& pp = per_posture[name];
+      pp.first.Merge(acc.first);
+      pp.second.Merge(acc.second);
+    }
+    for (const auto& [name, g] : o.posture_gestures) {
+      auto& pg = posture_gestures[name];
+      pg.first += g.first;
+      pg.second += g.second;
+    }
+    for (int f = 0; f < sim::kNumFingers; ++f) {
+      laser_found[f] += o.laser_found[f];
+      tip_found[f] += o.tip_found[f];
+      tip_error_px_sum[f] += o.tip_error_px_sum[f];
+      tip_error_n[f] += o.tip_error_n[f];
+      laser_error_m_sum[f] += o.laser_error_m_sum[f];
+      laser_both[f] += o.laser_both[f];
+      laser_missed[f] += o.laser_missed[f];
+      laser_spurious[f] += o.laser_spurious[f];
+    }
+    frames += o.frames;
+    process_s += o.process_s;
+    fk_exact.Merge(o.fk_exact);
+    ik_exact.Merge(o.ik_exact);
+  }
 };
 
 bool IsGesture(const std::string& name) {
@@ -297,6 +334,9 @@ void DigitsEvalOptions::Check() const {
   FF_CHECK(duration_s > 0 && std::isfinite(duration_s), "digits eval: duration must be > 0 s, got ", duration_s);
   FF_CHECK(rate_hz > 0 && rate_hz <= 1000, "digits eval: rate must be in (0, 1000] Hz, got ", rate_hz);
   FF_CHECK(limit_duration_s > 0, "digits eval: limit duration must be > 0 s");
+  for (std::size_t i = 0; i < seeds.size(); ++i)
+    for (std::size_t k = 0; k < i; ++k)
+      FF_CHECK(seeds[i] != seeds[k], "digits eval: seed ", seeds[i], " is listed twice in --seeds");
   sensor.Check();
   pipeline.Check();
   calibration.Check();
@@ -366,16 +406,44 @@ sim::HandSequence BuiltinDigitsSequence(double duration_s, uint64_t seed) {
 
 nlohmann::json RunDigitsEval(const DigitsEvalOptions& options) {
   options.Check();
+  const std::vector<uint64_t> seeds = options.seeds.empty() ? std::vector<uint64_t>{options.seed} : options.seeds;
   // Read and check the input before anything is written.
-  const sim::HandSequence seq = LoadSequence(options.poses_path, options.duration_s, options.seed);
+  const sim::HandSequence seq = LoadSequence(options.poses_path, options.duration_s, seeds.front());
   const SimulatedCalibration cal = CalibrateSimulatedDevice(options.sensor, seq.shape, options.calibration);
   EnsureDirectory(options.out_dir);
   std::cerr << "digits eval: calibrated (intrinsics rms " << cal.intrinsics.rms_px << " px, laser plane "
             << cal.plane_normal_error_deg << " deg / " << cal.plane_offset_error_mm << " mm)\n";
-  const Stats st = EvaluateSequence(options.sensor, cal.calibration, options.pipeline, seq, options.rate_hz,
-                                    options.seed, nullptr);
+  // Each seed draws its own built-in sequence and sensor noise (a pose file: the same poses,
+  // other noise); the top-level figures pool all frames, `per_seed` has each run's own.
+  Stats st;
+  nlohmann::json per_seed = nlohmann::json::array();
+  for (std::size_t k = 0; k < seeds.size(); ++k) {
+    const sim::HandSequence s = k == 0 ? seq : LoadSequence(options.poses_path, options.duration_s, seeds[k]);
+    // One user, one calibration: the calibration depends on the device and the user's bones,
+    // not on the sequence (the built-in hand does not change with the seed).
+    const bool same_user = s.shape.side == seq.shape.side && s.shape.scale == seq.shape.scale &&
+                           s.shape.bone_lengths_m == seq.shape.bone_lengths_m;
+    const SimulatedCalibration c =
+        same_user ? cal : CalibrateSimulatedDevice(options.sensor, s.shape, options.calibration);
+    if (seeds.size() > 1) std::cerr << "digits eval: seed " << seeds[k] << "\n";
+    const Stats ss =
+        EvaluateSequence(options.sensor, c.calibration, options.pipeline, s, options.rate_hz, seeds[k], nullptr);
+    if (seeds.size() > 1) {
+      nlohmann::json e = Brief(ss);
+      e["seed"] = seeds[k];
+      for (int f = 0; f < sim::kNumFingers; ++f) e["pip_error_deg_per_finger"][sim::FingerName(f)] = ss.ik.Joint(f, 1);
+      for (const auto& [name, acc] : ss.per_posture) e["pip_error_deg_per_posture"][name] = acc.first.Mean(1);
+      e["targets_met"] = {{"pip", ss.ik.Mean(1) <= 5.0},
+                          {"all_flexion", ss.ik.All() <= 6.5},
+                          {"gesture", e["gesture_accuracy"].get<double>() >= 0.97}};
+      per_seed.push_back(e);
+    }
+    st.Merge(ss);
+  }
   nlohmann::json j;
   j["poses"] = options.poses_path.empty() ? "builtin" : options.poses_path;
+  j["seeds"] = seeds;
+  if (seeds.size() > 1) j["per_seed"] = per_seed;
   j["frames"] = st.frames;
   Put(j, "", st.ik);
   Put(j, "fk_", st.fk);
@@ -438,14 +506,14 @@ nlohmann::json RunDigitsEval(const DigitsEvalOptions& options) {
   j["machine_note"] = "frames_per_s: single-threaded Process() only (rendering excluded)";
 
   if (options.limits) {
-    const sim::HandSequence lseq = BuiltinDigitsSequence(options.limit_duration_s, options.seed + 17);
+    const sim::HandSequence lseq = BuiltinDigitsSequence(options.limit_duration_s, seeds.front() + 17);
     const SimulatedCalibration lcal = CalibrateSimulatedDevice(options.sensor, lseq.shape, options.calibration);
     nlohmann::json limits;
     auto study = [&](const std::string& name, const std::string& what, sim::DigitsSensorOptions so,
                      const DigitsCalibration& c, const sim::HandSequence& s,
                      const std::function<void(sim::HandPose&)>& modify) {
       std::cerr << "digits eval: limit study " << name << "\n";
-      const Stats ls = EvaluateSequence(so, c, options.pipeline, s, options.rate_hz, options.seed + 5, modify);
+      const Stats ls = EvaluateSequence(so, c, options.pipeline, s, options.rate_hz, seeds.front() + 5, modify);
       nlohmann::json e = Brief(ls);
       e["condition"] = what;
       limits[name] = e;

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -51,6 +52,10 @@ struct DigitsEvalOptions {
   double duration_s = 12;   // built-in sequence length, seconds (30 cycles per second)
   double rate_hz = 30;      // evaluated cycles per second of the sequence
   uint64_t seed = 1;        // sensor noise and built-in sequence
+  // Several sequences (each seed as `seed` does; replaces it when not empty, no repeats): the
+  // summary's figures pool all their frames, `per_seed` lists each one's; the limit studies
+  // use the first.
+  std::vector<uint64_t> seeds;
   bool limits = true;       // run the limit studies too
   double limit_duration_s = 4;  // built-in sequence length for each limit study, seconds
   sim::DigitsSensorOptions sensor;

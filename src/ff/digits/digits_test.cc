@@ -607,6 +607,32 @@ TEST(DigitsGestures, FkTemplatesClassifyTheirOwnEstimates) {
   EXPECT_THROW(ClassifyGestureFromFk(std::array<DigitAngleEstimate, kNumDigits>{}, GestureTemplates()), ff::Error);
 }
 
+TEST(DigitsEvalTest, SeveralSeedsArePooledAndListed) {
+  // --seeds: each seed its own sequence and noise; the top-level figures pool all frames (the
+  // frame-weighted mean of the per-seed figures), per_seed lists each run.
+  DigitsEvalOptions o;
+  o.out_dir = ::testing::TempDir() + "/digits_seeds_test";
+  o.duration_s = 0.05;
+  o.limits = false;
+  o.calibration.views = 6;
+  o.seeds = {4, 7};
+  const nlohmann::json j = RunDigitsEval(o);
+  ASSERT_TRUE(j.contains("per_seed"));
+  ASSERT_EQ(j["per_seed"].size(), 2u);
+  EXPECT_EQ(j["per_seed"][0]["seed"].get<int>(), 4);
+  EXPECT_EQ(j["per_seed"][1]["seed"].get<int>(), 7);
+  const int n0 = j["per_seed"][0]["frames"].get<int>(), n1 = j["per_seed"][1]["frames"].get<int>();
+  EXPECT_EQ(j["frames"].get<int>(), n0 + n1);
+  for (const char* key : {"pip_error_deg_mean", "all_flexion_error_deg_mean", "fk_pip_error_deg_mean"}) {
+    const double pooled = (n0 * j["per_seed"][0][key].get<double>() + n1 * j["per_seed"][1][key].get<double>()) / (n0 + n1);
+    EXPECT_NEAR(j[key].get<double>(), pooled, 1e-9) << key;
+  }
+  // Different seeds are different sequences.
+  EXPECT_NE(j["per_seed"][0]["pip_error_deg_mean"].get<double>(), j["per_seed"][1]["pip_error_deg_mean"].get<double>());
+  o.seeds = {3, 3};
+  EXPECT_THROW(RunDigitsEval(o), ff::Error);
+}
+
 TEST(DigitsOptionsTest, NonsenseIsRejected) {
   DigitsOptions o;
   o.laser.threshold_dn = 0;
