@@ -150,6 +150,23 @@ TEST(Segmentation, MaskHelpers) {
 // below the touch distance make a candidate, 2 cm above makes none.
 // On a curved surface the point seen through a fingertip is not the point it touches: the gap
 // is measured to the nearest surface point (ComputeTouchMap's search), not along the ray.
+// One foreground point p (camera = world) and nothing else: its pixel, the vertex map and
+// the depth image of it.
+struct SinglePoint {
+  int u = 0, v = 0;
+  VertexMap fg;
+  Image<float> z;
+  SinglePoint(const Intrinsics& k, const Eigen::Vector3f& p)
+      : u(static_cast<int>(std::lround(k.fx * p.x() / p.z() + k.cx))),
+        v(static_cast<int>(std::lround(k.fy * p.y() / p.z() + k.cy))),
+        fg(k.width, k.height),
+        z(k.width, k.height, 0.0f) {
+    fg.fill(Eigen::Vector3f::Zero());
+    fg(u, v) = p;
+    z(u, v) = p.z();
+  }
+};
+
 TEST(Touch, GapToACurvedSurfaceIsMeasuredToItsNearestPoint) {
   const Intrinsics k(500, 500, 39.5, 29.5, 80, 60);
   const Eigen::Vector3f c(0, 0, 1.0f);
@@ -172,15 +189,11 @@ TEST(Touch, GapToACurvedSurfaceIsMeasuredToItsNearestPoint) {
     }
   // A fingertip point 3 mm off the sphere where its surface turns away from the camera.
   const Eigen::Vector3f n = Eigen::Vector3f(0.9f, 0, -0.436f).normalized();
-  const Eigen::Vector3f p = c + (radius + 0.003f) * n;
-  const int u = static_cast<int>(std::lround(k.fx * p.x() / p.z() + k.cx));
-  const int v = static_cast<int>(std::lround(k.fy * p.y() / p.z() + k.cy));
+  const SinglePoint pt(k, c + (radius + 0.003f) * n);
+  const int u = pt.u, v = pt.v;
+  const VertexMap& fg = pt.fg;
+  const Image<float>& z = pt.z;
   ASSERT_GT(bg.depth(u, v), 0.f);
-  VertexMap fg(k.width, k.height);
-  fg.fill(Eigen::Vector3f::Zero());
-  Image<float> z(k.width, k.height, 0.0f);
-  fg(u, v) = p;
-  z(u, v) = p.z();
   TouchOptions o;
   o.min_consistent_neighbours = 0;
   TouchMap map;
@@ -271,19 +284,18 @@ TEST(Touch, SteepSurfacesAreMeasuredInTheVolume) {
   fusion::ModelMaps bg = PlaneModel(kSmall, 1.01f);
   for (int y = 0; y < kSmall.height; ++y)
     for (int x = 0; x < kSmall.width; ++x) bg.normals(x, y) = Eigen::Vector3f(1, 0, 0.05f).normalized();
-  const Eigen::Vector3f p = c + 0.004f * n;
-  const int u = static_cast<int>(std::lround(kSmall.fx * p.x() / p.z() + kSmall.cx));
-  const int v = static_cast<int>(std::lround(kSmall.fy * p.y() / p.z() + kSmall.cy));
-  VertexMap fg(kSmall.width, kSmall.height);
-  fg.fill(Eigen::Vector3f::Zero());
-  Image<float> z(kSmall.width, kSmall.height, 0.0f);
-  fg(u, v) = p;
-  z(u, v) = p.z();
+  const SinglePoint pt(kSmall, c + 0.004f * n);
+  const int u = pt.u, v = pt.v;
+  const VertexMap& fg = pt.fg;
+  const Image<float>& z = pt.z;
   TouchOptions o;
   o.min_consistent_neighbours = 0;
   TouchMap map;
   ComputeTouchMap(fg, z, bg, o, map);  // no volume: the raycast alone
   EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kOffTangent));
+  ComputeTouchMap(fg, z, bg, o, map, &volume);  // the option is off by default
+  EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kOffTangent));
+  o.volume_distance_fallback = true;
   ComputeTouchMap(fg, z, bg, o, map, &volume);
   EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kTouch));
   EXPECT_NEAR(map.distance(u, v), 0.004f, 0.001f);
