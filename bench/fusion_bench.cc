@@ -127,12 +127,16 @@ void BM_Integrate(benchmark::State& state) {
   const DepthPyramid& m = fx.pipeline->measurement();
   TsdfVolume volume = fx.pipeline->volume();  // a copy: the benchmark keeps fusing into it
   std::size_t visited = 0;
+  IntegrationStats s;
   for (auto _ : state) {
-    IntegrationStats s = IntegrateDepth(m.raw, m.intrinsics[0], fx.pipeline->world_from_cam(),
-                                        m.max_depth_m, o.integration, volume);
+    s = IntegrateDepth(m.raw, m.intrinsics[0], fx.pipeline->world_from_cam(), m.max_depth_m,
+                       o.integration, volume);
     visited = s.voxels_visited;
   }
   state.counters["voxels_visited"] = static_cast<double>(visited);
+  state.counters["bricks_untouched"] = static_cast<double>(s.bricks_untouched);
+  state.counters["bricks_free"] = static_cast<double>(s.bricks_free);
+  state.counters["bricks_swept"] = static_cast<double>(s.bricks_swept);
   state.counters["voxels/s"] = benchmark::Counter(static_cast<double>(visited) * state.iterations(),
                                                   benchmark::Counter::kIsRate);
   state.SetBytesProcessed(static_cast<int64_t>(visited) * 8 * state.iterations());

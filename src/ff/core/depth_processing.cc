@@ -3,6 +3,10 @@
 #include <cmath>
 #include <vector>
 
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
 
@@ -39,32 +43,67 @@ void BilateralFilterDepth(ImageView<const float> src, ImageView<float> dst,
     range_lut[i] = std::exp(-d * d / (2 * options.sigma_depth_m * options.sigma_depth_m));
   }
 
+  // One output pixel, every tap in order (the image borders, and builds without AVX2).
+  const auto filter_pixel = [&](int x, int y, int y0, int y1) {
+    const float c = src(x, y);
+    if (!(c > 0)) return 0.0f;
+    const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+    float sum = 0, wsum = 0;
+    for (int yy = y0; yy <= y1; ++yy) {
+      const float* row = src.row(yy);
+      const float* sp = spatial + (yy - y + r) * side + (r - x);
+      for (int xx = x0; xx <= x1; ++xx) {
+        const float d = row[xx];
+        const float diff = std::abs(d - c);
+        if (d > 0 && diff < range_max) {
+          const float wgt = sp[xx] * range_lut[static_cast<int>(diff * bin_scale)];
+          sum += wgt * d;
+          wsum += wgt;
+        }
+      }
+    }
+    return sum / wsum;  // wsum >= 1 (the centre pixel)
+  };
+
   ParallelFor(0, h, [&](int y) {
     float* out = dst.row(y);
     const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
-    for (int x = 0; x < w; ++x) {
-      const float c = src(x, y);
-      if (!(c > 0)) {
-        out[x] = 0.0f;
+    int x = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+    // Eight output pixels at a time where the whole window lies inside the row: the same taps
+    // in the same order per lane, range weights gathered from the table.
+    for (; x < std::min(r, w); ++x) out[x] = filter_pixel(x, y, y0, y1);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    const __m256 vmax = _mm256_set1_ps(range_max), vscale = _mm256_set1_ps(bin_scale);
+    for (; x + 8 + r <= w; x += 8) {
+      const __m256 c = _mm256_loadu_ps(src.row(y) + x);
+      const __m256 centre_valid = _mm256_cmp_ps(c, zero, _CMP_GT_OQ);
+      if (_mm256_movemask_ps(centre_valid) == 0) {
+        _mm256_storeu_ps(out + x, zero);
         continue;
       }
-      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
-      float sum = 0, wsum = 0;
+      __m256 sum = zero, wsum = zero;
       for (int yy = y0; yy <= y1; ++yy) {
-        const float* row = src.row(yy);
-        const float* sp = spatial + (yy - y + r) * side + (r - x);
-        for (int xx = x0; xx <= x1; ++xx) {
-          const float d = row[xx];
-          const float diff = std::abs(d - c);
-          if (d > 0 && diff < range_max) {
-            const float wgt = sp[xx] * range_lut[static_cast<int>(diff * bin_scale)];
-            sum += wgt * d;
-            wsum += wgt;
-          }
+        const float* row = src.row(yy) + x - r;
+        const float* sp = spatial + (yy - y + r) * side;
+        for (int t = 0; t < side; ++t) {
+          const __m256 d = _mm256_loadu_ps(row + t);
+          const __m256 diff = _mm256_and_ps(_mm256_sub_ps(d, c), abs_mask);
+          const __m256 use = _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ),
+                                           _mm256_cmp_ps(diff, vmax, _CMP_LT_OQ));
+          const __m256i bin = _mm256_cvttps_epi32(_mm256_mul_ps(diff, vscale));
+          const __m256 range = _mm256_mask_i32gather_ps(zero, range_lut, bin, use, 4);
+          const __m256 wgt = _mm256_mul_ps(_mm256_set1_ps(sp[t]), range);  // 0 where unused
+          sum = _mm256_fmadd_ps(wgt, d, sum);
+          wsum = _mm256_add_ps(wsum, wgt);
         }
       }
-      out[x] = sum / wsum;  // wsum >= 1 (the centre pixel)
+      const __m256 res = _mm256_div_ps(sum, wsum);
+      _mm256_storeu_ps(out + x, _mm256_blendv_ps(zero, res, centre_valid));
     }
+#endif
+    for (; x < w; ++x) out[x] = filter_pixel(x, y, y0, y1);
   });
 }
 

@@ -1,5 +1,7 @@
 #include "ff/core/depth_processing.h"
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -72,6 +74,59 @@ TEST(DepthProcessing, BilateralSmoothsNoiseButKeepsEdges) {
   EXPECT_NEAR(out(31, 20), 1.0f, 0.01f);  // no bleeding across the 0.5 m edge
   EXPECT_NEAR(out(32, 20), 1.5f, 0.01f);
   EXPECT_EQ(out(10, 10), 0.0f);           // holes stay holes
+}
+
+TEST(DepthProcessing, BilateralEqualsThePerPixelFilter) {
+  // The vectorised rows against the filter written out per pixel (same spatial weights and
+  // range table), on a map with edges, holes, rows of holes and a width that is not a multiple
+  // of eight, for several radii.
+  std::mt19937 rng(5);
+  std::normal_distribution<float> noise(0.0f, 0.01f);
+  std::uniform_int_distribution<int> hole(0, 9);
+  const int w = 77, h = 23;
+  Image<float> depth(w, h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      depth(x, y) = (x < 40 ? 1.0f : 1.06f) + 0.004f * y + noise(rng);
+      if (hole(rng) == 0 || y == 7 || (x >= 50 && x < 60)) depth(x, y) = 0.0f;
+    }
+  for (int radius : {0, 1, 3, 5}) {
+    BilateralOptions o;
+    o.radius_px = radius;
+    Image<float> out(w, h);
+    BilateralFilterDepth(depth, out, o);
+    const int side = 2 * radius + 1;
+    const float range_max = 3.0f * o.sigma_depth_m;
+    const float bin_scale = 255 / range_max;
+    float max_err = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const float c = depth(x, y);
+        float expected = 0;
+        if (c > 0) {
+          float sum = 0, wsum = 0;
+          for (int yy = std::max(0, y - radius); yy <= std::min(h - 1, y + radius); ++yy)
+            for (int xx = std::max(0, x - radius); xx <= std::min(w - 1, x + radius); ++xx) {
+              const float d = depth(xx, yy), diff = std::abs(d - c);
+              if (!(d > 0) || diff >= range_max) continue;
+              const int dx = xx - x, dy = yy - y;
+              const float spatial = std::exp(-(dx * dx + dy * dy) /
+                                             (2 * o.sigma_space_px * o.sigma_space_px));
+              const float r = static_cast<int>(diff * bin_scale) / bin_scale;
+              const float range = std::exp(-r * r / (2 * o.sigma_depth_m * o.sigma_depth_m));
+              sum += spatial * range * d;
+              wsum += spatial * range;
+            }
+          expected = sum / wsum;
+        }
+        if (c > 0) {
+          max_err = std::max(max_err, std::abs(out(x, y) - expected));
+        } else {
+          EXPECT_EQ(out(x, y), 0.0f) << x << "," << y;  // holes stay holes
+        }
+      }
+    EXPECT_LT(max_err, 1e-5f) << "radius " << radius << " (window " << side << ")";
+  }
 }
 
 TEST(DepthProcessing, DownsampleDoesNotAverageAcrossEdges) {

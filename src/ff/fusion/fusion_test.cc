@@ -97,6 +97,110 @@ TEST(Integrate, WeightIsCappedAndAverageConverges) {
   EXPECT_NEAR(VoxelTsdf(near), expected, 2e-3);
 }
 
+TEST(Integrate, BrickBoundsSweepIsBitIdenticalToTheDenseSweep) {
+  // The corner room fused from a moving camera, with holes (invalid pixels) and noise so some
+  // bricks see invalid pixels, depth edges and free space: the brick-bounded sweep must leave
+  // every voxel and every occupancy block exactly as the plain per-column sweep does.
+  const testing::AnalyticScene scene = testing::CornerRoom();
+  TsdfVolume dense(Eigen::Vector3i::Constant(128), 2.0f / 128, Eigen::Vector3f(-1, -1, 0.4f));
+  TsdfVolume bricks = dense;
+  IntegrationOptions opt;
+  opt.max_weight = 6;  // some free space saturates within the sequence
+  std::mt19937 rng(7);
+  std::normal_distribution<float> noise(0.0f, 0.004f);
+  std::uniform_int_distribution<int> hole(0, 19);
+  std::size_t untouched = 0, free = 0, swept = 0;
+  for (int f = 0; f < 10; ++f) {
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(0.03 * f, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    const Rigid3d pose(R, Eigen::Vector3d(0.02 * f, -0.01 * f, 0.03 * f));
+    Image<float> depth = scene.RenderDepth(kK, pose, 3.5);
+    for (int y = 0; y < depth.height(); ++y)
+      for (int x = 0; x < depth.width(); ++x) {
+        if (depth(x, y) > 0) depth(x, y) += noise(rng);
+        if ((x < 100 && hole(rng) == 0) || (x > 200 && x < 230 && y > 40 && y < 90))
+          depth(x, y) = 0;  // scattered holes on the left, one large hole
+      }
+    float max_depth = 0;
+    for (int y = 0; y < depth.height(); ++y)
+      for (int x = 0; x < depth.width(); ++x) max_depth = std::max(max_depth, depth(x, y));
+    const IntegrationStats a = IntegrateDepthDense(depth, kK, pose, max_depth, opt, dense);
+    const IntegrationStats b = IntegrateDepth(depth, kK, pose, max_depth, opt, bricks);
+    EXPECT_EQ(a.voxels_visited, b.voxels_visited);
+    untouched += b.bricks_untouched;
+    free += b.bricks_free;
+    swept += b.bricks_swept;
+  }
+  ASSERT_EQ(dense.num_voxels(), bricks.num_voxels());
+  std::size_t differ = 0, seen = 0;
+  for (std::size_t n = 0; n < dense.num_voxels(); ++n) {
+    differ += dense.data()[n] != bricks.data()[n];
+    seen += VoxelWeight(dense.data()[n]) > 0;
+  }
+  EXPECT_EQ(differ, 0u);
+  EXPECT_GT(seen, dense.num_voxels() / 4);
+  const Eigen::Vector3i bd = dense.block_dims();
+  int blocks_differ = 0;
+  for (int i = 0; i < bd.x(); ++i)
+    for (int j = 0; j < bd.y(); ++j)
+      for (int k = 0; k < bd.z(); ++k)
+        blocks_differ += dense.block_occupied(i, j, k) != bricks.block_occupied(i, j, k);
+  EXPECT_EQ(blocks_differ, 0);
+  EXPECT_GT(dense.NumOccupiedBlocks(), 100u);
+  // Every case ran: skipped bricks, free-space bricks and bricks swept voxel by voxel.
+  EXPECT_GT(untouched, 0u);
+  EXPECT_GT(free, 0u);
+  EXPECT_GT(swept, 0u);
+}
+
+TEST(Raycast, CrossingGradientMatchesTrilinearCentralDifferences) {
+  // The gradient from the shared 4x4x4 cross equals central differences of SampleTrilinearGrid
+  // one voxel apart, including one-sided differences next to unobserved voxels and the grid's
+  // faces.
+  const testing::AnalyticScene scene = testing::CornerRoom();
+  TsdfVolume vol(Eigen::Vector3i::Constant(64), 2.0f / 64, Eigen::Vector3f(-1, -1, 0.4f));
+  IntegrationOptions opt;
+  opt.truncation_m = 0.08f;
+  IntegrateDepth(scene.RenderDepth(kK, Rigid3d(), 3.5), kK, Rigid3d(), 3.5f, opt, vol);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-0.5f, 63.5f);
+  int compared = 0, one_sided = 0, refused = 0;
+  for (int n = 0; n < 200000; ++n) {
+    const Eigen::Vector3f g(u(rng), u(rng), u(rng));
+    float fc;
+    if (!vol.SampleTrilinearGrid(g, fc) || std::abs(fc) > 0.9f) continue;  // near surfaces
+    Eigen::Vector3f expected;
+    bool ok = true, sided = false;
+    for (int a = 0; a < 3 && ok; ++a) {
+      Eigen::Vector3f e = Eigen::Vector3f::Zero();
+      e[a] = 1;
+      float f1, f0;
+      const bool ok1 = vol.SampleTrilinearGrid(g + e, f1), ok0 = vol.SampleTrilinearGrid(g - e, f0);
+      if (ok1 && ok0) {
+        expected[a] = f1 - f0;
+      } else if (ok1 || ok0) {
+        expected[a] = 2 * (ok1 ? f1 - fc : fc - f0);
+        sided = true;
+      } else {
+        ok = false;
+      }
+    }
+    Eigen::Vector3f got;
+    const bool got_ok = CrossingGradient(vol, g, got);
+    ASSERT_EQ(got_ok, ok) << g.transpose();
+    if (!ok) {
+      ++refused;
+      continue;
+    }
+    EXPECT_LT((got - expected).cwiseAbs().maxCoeff(), 5e-5f) << g.transpose();
+    ++compared;
+    one_sided += sided;
+  }
+  EXPECT_GT(compared, 1000);
+  EXPECT_GT(one_sided, 10);
+  EXPECT_GT(refused + one_sided, 0);
+}
+
 // Fills a volume with the exact signed distance to a sphere (truncated), as if fused from
 // every direction.
 TsdfVolume SphereVolume(const Eigen::Vector3f& c, float r, float mu) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #if defined(__AVX2__)
 #include <immintrin.h>
@@ -167,6 +168,122 @@ void FrustumColumnRange(const Eigen::Vector3f& a, const Eigen::Vector3f& b,
   k1 = std::min(dim_z - 1, static_cast<int>(std::floor(hi)));
 }
 
+IntegrationStats IntegrateDepthDense(ImageView<const float> depth, const Intrinsics& intrinsics,
+                                     const Rigid3d& world_from_cam, float max_depth_m,
+                                     const IntegrationOptions& options, TsdfVolume& volume) {
+  options.Check();
+  FF_CHECK(depth.width() == intrinsics.width && depth.height() == intrinsics.height,
+           "IntegrateDepthDense: depth is ", depth.width(), "x", depth.height(),
+           ", intrinsics say ", intrinsics.width, "x", intrinsics.height);
+  IntegrationStats stats;
+  if (!(max_depth_m > 0)) return stats;
+  const Eigen::Vector3i dims = volume.dims();
+  const float vs = volume.voxel_size();
+  const float mu = options.truncation_m;
+  const Rigid3f cam_from_world = world_from_cam.inverse().cast<float>();
+  const Eigen::Vector3f b = cam_from_world.rotation_matrix().col(2) * vs;
+  const float fx = static_cast<float>(intrinsics.fx), fy = static_cast<float>(intrinsics.fy);
+  const float cx = static_cast<float>(intrinsics.cx), cy = static_cast<float>(intrinsics.cy);
+  const float far_m = max_depth_m + mu;
+  constexpr float kNear = 0.05f;
+  std::size_t visited = 0;
+  // Chunks of 8 slabs: one block row each, so no two threads mark the same occupancy block.
+#pragma omp parallel for schedule(dynamic, TsdfVolume::kBlockSize) reduction(+ : visited)
+  for (int i = 0; i < dims.x(); ++i) {
+    for (int j = 0; j < dims.y(); ++j) {
+      const Eigen::Vector3f a = cam_from_world * volume.VoxelCenter(i, j, 0);
+      int k0, k1;
+      FrustumColumnRange(a, b, intrinsics, kNear, far_m, dims.z(), k0, k1);
+      if (k0 > k1) continue;
+      visited += static_cast<std::size_t>(k1 - k0 + 1);
+      const ColumnParams c{a.x(), a.y(), a.z(), b.x(), b.y(), b.z(), fx, fy, cx, cy,
+                           intrinsics.width, intrinsics.height, depth.stride(), mu, 1.0f / mu,
+                           options.max_weight};
+      IntegrateColumn(c, depth.data(), volume.data() + volume.Index(i, j, 0),
+                      TsdfVolume::kBrickVoxels, k0, k1, volume.block_column(i, j));
+    }
+  }
+  stats.voxels_visited = visited;
+  return stats;
+}
+
+namespace {
+
+// Per 8x8-pixel tile of the depth map: the nearest and farthest valid depth and whether any
+// pixel is invalid. A brick's footprint in the image is covered by a few tiles, which bound the
+// signed distances of all its voxels at once.
+constexpr int kTileShift = 3;
+struct DepthTile {
+  float min_d;       // +inf when the tile has no valid pixel
+  float max_d;       // 0 when the tile has no valid pixel
+  int32_t invalid;   // the tile has an invalid pixel
+};
+
+void ComputeDepthTiles(ImageView<const float> depth, std::vector<DepthTile>& tiles, int& tiles_x,
+                       int& tiles_y) {
+  const int w = depth.width(), h = depth.height();
+  tiles_x = (w + (1 << kTileShift) - 1) >> kTileShift;
+  tiles_y = (h + (1 << kTileShift) - 1) >> kTileShift;
+  if (tiles.size() < static_cast<std::size_t>(tiles_x) * tiles_y)
+    tiles.resize(static_cast<std::size_t>(tiles_x) * tiles_y);  // grows once, then reused
+  const int tx = tiles_x;
+  ParallelFor(0, tiles_y, [&](int ty) {
+    const int y0 = ty << kTileShift, y1 = std::min(h, y0 + (1 << kTileShift));
+    for (int t = 0; t < tx; ++t) {
+      const int x0 = t << kTileShift, x1 = std::min(w, x0 + (1 << kTileShift));
+      float lo = std::numeric_limits<float>::infinity(), hi = 0;
+      int invalid = 0;
+      for (int y = y0; y < y1; ++y) {
+        const float* row = depth.row(y);
+        for (int x = x0; x < x1; ++x) {
+          const float d = row[x];
+          const bool valid = d > 0;
+          invalid |= !valid;
+          lo = valid ? std::min(lo, d) : lo;
+          hi = valid ? std::max(hi, d) : hi;
+        }
+      }
+      tiles[static_cast<std::size_t>(ty) * tx + t] = DepthTile{lo, hi, invalid};
+    }
+  });
+}
+
+// What a frame does to one brick, decided from bounds (conservatively: kMixed when unsure).
+enum class BrickCase { kUntouched, kFree, kMixed };
+
+#if defined(__AVX2__) && defined(__FMA__)
+// The update of Listing 3 for a brick whose voxels all see free space (tsdf = 1, every voxel
+// updated, none near the surface): the same arithmetic as IntegrateColumn's without the
+// projection and the depth gather. Runs whose voxels do not change are not written back
+// (saturated free space: weight at the cap, tsdf 1).
+void IntegrateFreeBrick(uint32_t* brick, int max_weight) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 scale = _mm256_set1_ps(kTsdfScale), inv_scale = _mm256_set1_ps(1.0f / kTsdfScale);
+  const __m256i one_i = _mm256_set1_epi32(1), maxw = _mm256_set1_epi32(max_weight);
+  const __m256i low16 = _mm256_set1_epi32(0xffff);
+  for (int r = 0; r < TsdfVolume::kBrickVoxels; r += 8) {
+    uint32_t* run = brick + r;
+    const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
+    const __m256i ow = _mm256_srli_epi32(old, 16);
+    const __m256 ot = _mm256_mul_ps(
+        _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(old, 16), 16)), inv_scale);
+    const __m256i nw = _mm256_min_epi32(_mm256_add_epi32(ow, one_i), maxw);
+    const __m256 owf = _mm256_cvtepi32_ps(ow);
+    const __m256 nt = _mm256_div_ps(_mm256_fmadd_ps(ot, owf, one), _mm256_add_ps(owf, one));
+    const __m256i ti = _mm256_cvtps_epi32(_mm256_mul_ps(nt, scale));
+    const __m256i packed = _mm256_or_si256(_mm256_and_si256(ti, low16), _mm256_slli_epi32(nw, 16));
+    if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
+  }
+}
+constexpr bool kHaveFreeBrick = true;
+#else
+void IntegrateFreeBrick(uint32_t*, int) {}
+constexpr bool kHaveFreeBrick = false;  // the scalar build sweeps every brick per column
+#endif
+
+}  // namespace
+
 IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& intrinsics,
                                 const Rigid3d& world_from_cam, float max_depth_m,
                                 const IntegrationOptions& options, TsdfVolume& volume) {
@@ -177,7 +294,7 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   IntegrationStats stats;
   if (!(max_depth_m > 0)) return stats;
 
-  const Eigen::Vector3i dims = volume.dims();
+  const Eigen::Vector3i bdims = volume.block_dims();
   const float vs = volume.voxel_size();
   const float mu = options.truncation_m;
   const float inv_mu = 1.0f / mu;
@@ -192,25 +309,126 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   const int max_weight = options.max_weight;
   const float far_m = max_depth_m + mu;
   constexpr float kNear = 0.05f;
+  constexpr int B = TsdfVolume::kBlockSize;
 
-  std::size_t visited = 0;
-  // Chunks of 8 slabs: one block row each, so no two threads mark the same occupancy block.
-#pragma omp parallel for schedule(dynamic, TsdfVolume::kBlockSize) reduction(+ : visited)
-  for (int i = 0; i < dims.x(); ++i) {
-    for (int j = 0; j < dims.y(); ++j) {
-      const Eigen::Vector3f a = cam_from_world * volume.VoxelCenter(i, j, 0);
-      int k0, k1;
-      FrustumColumnRange(a, b, intrinsics, kNear, far_m, dims.z(), k0, k1);
-      if (k0 > k1) continue;
-      visited += static_cast<std::size_t>(k1 - k0 + 1);
-      uint32_t* vox = volume.data() + volume.Index(i, j, 0);
-      const std::ptrdiff_t brick_stride = TsdfVolume::kBrickVoxels;
-      const ColumnParams c{a.x(), a.y(), a.z(), b.x(), b.y(), b.z(), fx, fy, cx, cy, w, h,
-                           dstride, mu, inv_mu, max_weight};
-      IntegrateColumn(c, dep, vox, brick_stride, k0, k1, volume.block_column(i, j));
+  // Depth bounds per image tile (the buffer is kept between frames).
+  static thread_local std::vector<DepthTile> tiles;
+  int tiles_x = 0, tiles_y = 0;
+  ComputeDepthTiles(depth, tiles, tiles_x, tiles_y);
+  const DepthTile* tile = tiles.data();
+  // Margins that absorb the rounding differences between the bounds and the per-voxel sweep.
+  constexpr float kDepthMargin = 1e-3f;
+  const float free_sdf = mu * 1.01f + kDepthMargin;  // beyond it a voxel's tsdf is exactly 1
+  // Camera-frame offsets from a brick's first voxel centre to its other corner centres.
+  const Eigen::Vector3f ci = R.col(0) * (vs * (B - 1)), cj = R.col(1) * (vs * (B - 1)),
+                        ck = R.col(2) * (vs * (B - 1));
+
+  std::size_t visited = 0, untouched = 0, free = 0, swept = 0;
+  // One x-row of bricks per task, so no two threads mark the same occupancy block.
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : visited, untouched, free, swept)
+  for (int bi = 0; bi < bdims.x(); ++bi) {
+    ColumnParams cols[B * B];
+    int col_k0[B * B], col_k1[B * B];
+    for (int bj = 0; bj < bdims.y(); ++bj) {
+      // The 64 voxel columns of this brick column: their constants and frustum ranges.
+      int min_k0 = std::numeric_limits<int>::max(), max_k1 = -1;
+      int max_k0 = -1, min_k1 = std::numeric_limits<int>::max();
+      for (int li = 0; li < B; ++li)
+        for (int lj = 0; lj < B; ++lj) {
+          const int i = bi * B + li, j = bj * B + lj, c = li * B + lj;
+          const Eigen::Vector3f a = cam_from_world * volume.VoxelCenter(i, j, 0);
+          int k0, k1;
+          FrustumColumnRange(a, b, intrinsics, kNear, far_m, volume.dims().z(), k0, k1);
+          cols[c] = ColumnParams{a.x(), a.y(), a.z(), b.x(), b.y(), b.z(), fx, fy, cx, cy, w, h,
+                                 dstride, mu, inv_mu, max_weight};
+          col_k0[c] = k0;
+          col_k1[c] = k1;
+          if (k0 > k1) {
+            max_k0 = std::numeric_limits<int>::max();
+            min_k1 = -1;
+            continue;
+          }
+          visited += static_cast<std::size_t>(k1 - k0 + 1);
+          min_k0 = std::min(min_k0, k0);
+          max_k1 = std::max(max_k1, k1);
+          max_k0 = std::max(max_k0, k0);
+          min_k1 = std::min(min_k1, k1);
+        }
+      if (max_k1 < 0) continue;  // the whole brick column lies outside the frustum
+      uint8_t* blocks = volume.block_column(bi * B, bj * B);
+      for (int bk = min_k0 / B; bk <= max_k1 / B; ++bk) {
+        const int kb0 = bk * B, kb1 = kb0 + B - 1;
+        // Bounds of the brick's voxel centres in the camera frame and in the image.
+        const Eigen::Vector3f p0 = cam_from_world * volume.VoxelCenter(bi * B, bj * B, kb0);
+        float zmin = std::numeric_limits<float>::infinity(), zmax = -zmin;
+        float umin = zmin, umax = -zmin, vmin = zmin, vmax = -zmin;
+        for (int corner = 0; corner < 8; ++corner) {
+          const Eigen::Vector3f p = p0 + ((corner & 1) ? ci : Eigen::Vector3f::Zero()) +
+                                    ((corner & 2) ? cj : Eigen::Vector3f::Zero()) +
+                                    ((corner & 4) ? ck : Eigen::Vector3f::Zero());
+          zmin = std::min(zmin, p.z());
+          zmax = std::max(zmax, p.z());
+          const float inv_z = 1.0f / p.z();
+          const float u = fx * p.x() * inv_z + cx, v = fy * p.y() * inv_z + cy;
+          umin = std::min(umin, u);
+          umax = std::max(umax, u);
+          vmin = std::min(vmin, v);
+          vmax = std::max(vmax, v);
+        }
+        BrickCase what = BrickCase::kMixed;
+        if (zmin > kNear * 0.5f) {
+          // Pixels the voxels can project to (one pixel of margin), clipped to the image.
+          const int u0 = std::max(0, static_cast<int>(std::floor(umin + 0.5f)) - 1);
+          const int u1 = std::min(w - 1, static_cast<int>(std::floor(umax + 0.5f)) + 1);
+          const int v0 = std::max(0, static_cast<int>(std::floor(vmin + 0.5f)) - 1);
+          const int v1 = std::min(h - 1, static_cast<int>(std::floor(vmax + 0.5f)) + 1);
+          if (u0 > u1 || v0 > v1) {
+            what = BrickCase::kUntouched;  // in-frustum voxels project inside the image
+          } else {
+            float dmin = std::numeric_limits<float>::infinity(), dmax = 0;
+            int invalid = 0;
+            for (int ty = v0 >> kTileShift; ty <= (v1 >> kTileShift); ++ty)
+              for (int tx = u0 >> kTileShift; tx <= (u1 >> kTileShift); ++tx) {
+                const DepthTile& t = tile[static_cast<std::size_t>(ty) * tiles_x + tx];
+                dmin = std::min(dmin, t.min_d);
+                dmax = std::max(dmax, t.max_d);
+                invalid |= t.invalid;
+              }
+            if (dmax <= 0 || dmax < zmin - mu - kDepthMargin) {
+              // No valid measurement, or every voxel more than mu behind it: nothing updates.
+              what = BrickCase::kUntouched;
+            } else if (kHaveFreeBrick && !invalid && dmin > zmax + free_sdf && max_k0 <= kb0 &&
+                       min_k1 >= kb1) {
+              what = BrickCase::kFree;  // every voxel in the frustum and in free space
+            }
+          }
+        }
+        if (what == BrickCase::kUntouched) {
+          ++untouched;
+          continue;
+        }
+        uint32_t* brick = volume.data() + volume.Index(bi * B, bj * B, kb0);
+        if (what == BrickCase::kFree) {
+          ++free;
+          IntegrateFreeBrick(brick, max_weight);
+          continue;
+        }
+        ++swept;
+        for (int c = 0; c < B * B; ++c) {
+          const int k0 = std::max(col_k0[c], kb0), k1 = std::min(col_k1[c], kb1);
+          if (k0 > k1) continue;
+          // Column (li, lj) of the brick starts at offset (li * 8 + lj) * 8; its voxel k sits at
+          // (k >> 3) * kBrickVoxels + (k & 7) from the column's voxel 0.
+          uint32_t* vox = brick + c * B - static_cast<std::ptrdiff_t>(bk) * TsdfVolume::kBrickVoxels;
+          IntegrateColumn(cols[c], dep, vox, TsdfVolume::kBrickVoxels, k0, k1, blocks);
+        }
+      }
     }
   }
   stats.voxels_visited = visited;
+  stats.bricks_untouched = untouched;
+  stats.bricks_free = free;
+  stats.bricks_swept = swept;
   return stats;
 }
 

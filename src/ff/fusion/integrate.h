@@ -4,6 +4,13 @@
 // inside the image and lie in front of the farthest measurement is solved analytically per column
 // (the constraints are linear in k), so voxels outside the camera frustum cost nothing; the
 // inner loop over that range is branch-free and vectorises (gathers from the depth map).
+// The sweep goes brick by brick, and each 8^3 brick is first bounded against the depth map
+// (nearest / farthest valid depth of the 8x8-pixel tiles its footprint covers): a brick whose
+// voxels all lie more than the truncation behind every measurement, or that sees no valid
+// measurement, is left alone; a brick wholly in free space (every pixel valid and far enough
+// behind it) gets the free-space update without the projection and the gather, and is not
+// written back once saturated. Both are exact: the volume ends up bit-identical to the plain
+// per-column sweep's (fusion_test checks this).
 #pragma once
 
 #include "ff/core/image.h"
@@ -16,6 +23,10 @@ namespace ff::fusion {
 
 struct IntegrationStats {
   std::size_t voxels_visited = 0;  // voxels whose centre fell inside the frustum range
+  // Bricks (8^3 voxels) the frame reached, by how IntegrateDepth treated them (see above):
+  std::size_t bricks_untouched = 0;  // bounds said no voxel changes: skipped
+  std::size_t bricks_free = 0;       // wholly in free space: updated without the projection
+  std::size_t bricks_swept = 0;      // swept voxel by voxel (surface, edges, invalid pixels)
 };
 
 /// Fuses one depth map (metres, 0 = invalid, pinhole `intrinsics`) taken from `world_from_cam`
@@ -24,6 +35,12 @@ struct IntegrationStats {
 IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& intrinsics,
                                 const Rigid3d& world_from_cam, float max_depth_m,
                                 const IntegrationOptions& options, TsdfVolume& volume);
+
+/// The same update by the plain per-column sweep over every voxel in the frustum (no brick
+/// bounds): the reference IntegrateDepth is checked against, bit for bit.
+IntegrationStats IntegrateDepthDense(ImageView<const float> depth, const Intrinsics& intrinsics,
+                                     const Rigid3d& world_from_cam, float max_depth_m,
+                                     const IntegrationOptions& options, TsdfVolume& volume);
 
 /// Fuses a colour image registered to `depth` (same size, same camera) into the volume's colour
 /// channel: a running average (weight capped at 255) over voxels within the truncation band of

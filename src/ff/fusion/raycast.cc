@@ -8,6 +8,92 @@
 
 namespace ff::fusion {
 
+// All seven samples share the fractional weights of `gc`, and their 32 distinct voxels (a
+// 4x4x4 cross around the cell) are loaded once, brick-local offsets per axis.
+bool CrossingGradient(const TsdfVolume& vol, const Eigen::Vector3f& gc, Eigen::Vector3f& grad) {
+  const int i = static_cast<int>(std::floor(gc.x()));
+  const int j = static_cast<int>(std::floor(gc.y()));
+  const int k = static_cast<int>(std::floor(gc.z()));
+  const Eigen::Vector3i& dims = vol.dims();
+  if (i < 1 || j < 1 || k < 1 || i + 2 >= dims.x() || j + 2 >= dims.y() || k + 2 >= dims.z()) {
+    // Next to the grid's faces: the samples one by one (each checks its own bounds).
+    float f_centre = 0;
+    int have_centre = -1;  // sampled only when a one-sided difference needs it
+    for (int a = 0; a < 3; ++a) {
+      Eigen::Vector3f e = Eigen::Vector3f::Zero();
+      e[a] = 1.0f;
+      float f1 = 0, f0 = 0;
+      const bool ok1 = vol.SampleTrilinearGrid(gc + e, f1);
+      const bool ok0 = vol.SampleTrilinearGrid(gc - e, f0);
+      if (ok1 && ok0) {
+        grad[a] = f1 - f0;
+      } else if ((ok1 || ok0) &&
+                 (have_centre < 0 ? (have_centre = vol.SampleTrilinearGrid(gc, f_centre))
+                                  : have_centre) > 0) {
+        grad[a] = 2.0f * (ok1 ? f1 - f_centre : f_centre - f0);
+      } else {
+        return false;
+      }
+    }
+    return true;
+  }
+  // Brick-local addressing: offset of voxel index x along each axis.
+  constexpr int S = TsdfVolume::kBlockShift;
+  const std::ptrdiff_t bz = TsdfVolume::kBrickVoxels;
+  const std::ptrdiff_t by = bz * vol.block_dims().z(), bx = by * vol.block_dims().y();
+  std::ptrdiff_t ox[4], oy[4], oz[4];
+  for (int n = 0; n < 4; ++n) {
+    const int x = i - 1 + n, y = j - 1 + n, z = k - 1 + n;
+    ox[n] = (x >> S) * bx + (x & 7) * 64;
+    oy[n] = (y >> S) * by + (y & 7) * 8;
+    oz[n] = (z >> S) * bz + (z & 7);
+  }
+  const uint32_t* p = vol.data();
+  // L[x][y][z]: voxel (i - 1 + x, j - 1 + y, k - 1 + z); only the cross is filled.
+  uint32_t L[4][4][4];
+  for (int x = 0; x < 4; ++x)
+    for (int y = 1; y < 3; ++y)
+      for (int z = 1; z < 3; ++z) L[x][y][z] = p[ox[x] + oy[y] + oz[z]];
+  for (int x = 1; x < 3; ++x)
+    for (int z = 1; z < 3; ++z) {
+      L[x][0][z] = p[ox[x] + oy[0] + oz[z]];
+      L[x][3][z] = p[ox[x] + oy[3] + oz[z]];
+    }
+  for (int x = 1; x < 3; ++x)
+    for (int y = 1; y < 3; ++y) {
+      L[x][y][0] = p[ox[x] + oy[y] + oz[0]];
+      L[x][y][3] = p[ox[x] + oy[y] + oz[3]];
+    }
+  const float fx = gc.x() - i, fy = gc.y() - j, fz = gc.z() - k;
+  // The trilinear sample of the cell whose first voxel is L[x][y][z] (SampleTrilinearGrid's
+  // arithmetic); false when a corner is unobserved.
+  const auto sample = [&](int x, int y, int z, float& f) {
+    const uint32_t v000 = L[x][y][z], v001 = L[x][y][z + 1], v010 = L[x][y + 1][z],
+                   v011 = L[x][y + 1][z + 1], v100 = L[x + 1][y][z], v101 = L[x + 1][y][z + 1],
+                   v110 = L[x + 1][y + 1][z], v111 = L[x + 1][y + 1][z + 1];
+    if (((v000 >> 16) == 0) | ((v001 >> 16) == 0) | ((v010 >> 16) == 0) | ((v011 >> 16) == 0) |
+        ((v100 >> 16) == 0) | ((v101 >> 16) == 0) | ((v110 >> 16) == 0) | ((v111 >> 16) == 0))
+      return false;
+    f = TsdfVolume::TrilinearOfRaw(v000, v001, v010, v011, v100, v101, v110, v111, fx, fy, fz);
+    return true;
+  };
+  float f_centre = 0;
+  const bool have_centre = sample(1, 1, 1, f_centre);
+  for (int a = 0; a < 3; ++a) {
+    float f1 = 0, f0 = 0;
+    const bool ok1 = sample(1 + (a == 0), 1 + (a == 1), 1 + (a == 2), f1);
+    const bool ok0 = sample(1 - (a == 0), 1 - (a == 1), 1 - (a == 2), f0);
+    if (ok1 && ok0) {
+      grad[a] = f1 - f0;
+    } else if ((ok1 || ok0) && have_centre) {
+      grad[a] = 2.0f * (ok1 ? f1 - f_centre : f_centre - f0);
+    } else {
+      return false;
+    }
+  }
+  return true;
+}
+
 namespace {
 
 // Entry and exit distances of the ray o + t d through the box [lo, hi]; false when it misses.
@@ -83,7 +169,8 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       s += 1.0f;
       continue;
     }
-    if (VoxelTsdf(nearest) >= 1.0f && !(prev_valid && prev_f < 1.0f)) {
+    // VoxelTsdf(nearest) >= 1, compared on the raw value (no division on the march's path).
+    if (static_cast<int16_t>(nearest & 0xffffu) >= 32767 && !(prev_valid && prev_f < 1.0f)) {
       // At least mu from the surface at the voxel centre, which is within sqrt(3)/2 voxels of g.
       prev_valid = false;
       s += far_step;
@@ -120,32 +207,10 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
       }
       const float tc = sc * vs;
       const Eigen::Vector3f pc = o + tc * d;
-      // Normal from the TSDF gradient: central differences of trilinear samples one voxel
-      // apart, written out here so the grid position is computed once. Where one side is
-      // unobserved (a steep or curved surface: the voxels a voxel or two behind it lie beyond
-      // the truncation band and were never integrated), a one-sided difference from the
-      // crossing itself stands in, so such surfaces do not come out as holes.
+      // Normal from the TSDF gradient at the crossing (CrossingGradient).
       const Eigen::Vector3f gc = og + sc * d - half;
       Eigen::Vector3f grad;
-      bool ok = true;
-      float f_centre = 0;
-      int have_centre = -1;  // sampled only when a one-sided difference needs it
-      for (int a = 0; a < 3 && ok; ++a) {
-        Eigen::Vector3f e = Eigen::Vector3f::Zero();
-        e[a] = 1.0f;
-        float f1 = 0, f0 = 0;
-        const bool ok1 = vol.SampleTrilinearGrid(gc + e, f1);
-        const bool ok0 = vol.SampleTrilinearGrid(gc - e, f0);
-        if (ok1 && ok0) {
-          grad[a] = f1 - f0;
-        } else if ((ok1 || ok0) &&
-                   (have_centre < 0 ? (have_centre = vol.SampleTrilinearGrid(gc, f_centre))
-                                    : have_centre) > 0) {
-          grad[a] = 2.0f * (ok1 ? f1 - f_centre : f_centre - f0);
-        } else {
-          ok = false;
-        }
-      }
+      bool ok = CrossingGradient(vol, gc, grad);
       if (!ok) {
         // Last resort: differences of the voxels around the crossing's nearest voxel.
         const Eigen::Vector3f gn = og + sc * d;

@@ -46,6 +46,14 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
 void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,
                         Image<float>& hint);
 
+/// The TSDF gradient (not normalised, per voxel) at grid position `g` (voxel centres at
+/// integers, as TsdfVolume::SampleTrilinearGrid): central differences of trilinear samples one
+/// voxel apart along each axis. Where one side is unobserved (a steep or curved surface: the
+/// voxels a voxel or two behind it lie beyond the truncation band and were never integrated),
+/// a one-sided difference from `g` itself stands in, so such surfaces do not come out as holes.
+/// False when some axis has neither (the raycast then falls back to voxel differences).
+bool CrossingGradient(const TsdfVolume& volume, const Eigen::Vector3f& g, Eigen::Vector3f& gradient);
+
 /// Phong shading of model maps with a light at the camera (grey material), 8-bit RGB.
 void ShadePhong(const ModelMaps& maps, Image<Rgb8>& out);
 /// Normals as colours ((n + 1) / 2), the usual KinectFusion debug view.

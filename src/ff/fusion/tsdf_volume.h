@@ -129,14 +129,24 @@ class TsdfVolume {
     if (((v000 >> 16) == 0) | ((v001 >> 16) == 0) | ((v010 >> 16) == 0) | ((v011 >> 16) == 0) |
         ((v100 >> 16) == 0) | ((v101 >> 16) == 0) | ((v110 >> 16) == 0) | ((v111 >> 16) == 0))
       return false;
-    const float c00 = VoxelTsdf(v000) + fz * (VoxelTsdf(v001) - VoxelTsdf(v000));
-    const float c01 = VoxelTsdf(v010) + fz * (VoxelTsdf(v011) - VoxelTsdf(v010));
-    const float c10 = VoxelTsdf(v100) + fz * (VoxelTsdf(v101) - VoxelTsdf(v100));
-    const float c11 = VoxelTsdf(v110) + fz * (VoxelTsdf(v111) - VoxelTsdf(v110));
+    tsdf = TrilinearOfRaw(v000, v001, v010, v011, v100, v101, v110, v111, fx, fy, fz);
+    return true;
+  }
+  /// Trilinear interpolation of eight packed voxels (corner (x, y, z) = vXYZ) at fractions
+  /// (fx, fy, fz), as a TSDF value: the interpolation runs on the raw int16 values and is
+  /// scaled once (one division instead of eight; equal to interpolating VoxelTsdf() values up to
+  /// float rounding).
+  static float TrilinearOfRaw(uint32_t v000, uint32_t v001, uint32_t v010, uint32_t v011,
+                              uint32_t v100, uint32_t v101, uint32_t v110, uint32_t v111, float fx,
+                              float fy, float fz) {
+    const auto raw = [](uint32_t v) { return static_cast<float>(static_cast<int16_t>(v & 0xffffu)); };
+    const float c00 = raw(v000) + fz * (raw(v001) - raw(v000));
+    const float c01 = raw(v010) + fz * (raw(v011) - raw(v010));
+    const float c10 = raw(v100) + fz * (raw(v101) - raw(v100));
+    const float c11 = raw(v110) + fz * (raw(v111) - raw(v110));
     const float c0 = c00 + fy * (c01 - c00);
     const float c1 = c10 + fy * (c11 - c10);
-    tsdf = c0 + fx * (c1 - c0);
-    return true;
+    return (c0 + fx * (c1 - c0)) / kTsdfScale;
   }
   /// TSDF gradient (central differences of trilinear samples), world frame, not normalised.
   bool Gradient(const Eigen::Vector3f& p_world, Eigen::Vector3f& gradient) const;
