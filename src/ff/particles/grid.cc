@@ -3,6 +3,8 @@
 #include <cmath>
 #include <numeric>
 
+#include <omp.h>
+
 #include "ff/core/error.h"
 
 namespace ff::particles {
@@ -39,6 +41,55 @@ void RadixSortPairs(uint32_t* keys, uint32_t* values, int n, int key_bits,
   uint32_t* src_v = values;
   uint32_t* dst_k = key_scratch.data();
   uint32_t* dst_v = value_scratch.data();
+  // Large sets: each pass in parts of the input on all cores (a histogram per part, the
+  // offsets of bucket b in part p after those of every earlier bucket and of bucket b in the
+  // earlier parts, so the result is the serial stable sort's).
+  constexpr int kMaxParts = 8;
+  const int parts = n >= kParallelSortMin ? std::min(kMaxParts, omp_get_max_threads()) : 1;
+  if (parts > 1) {
+    uint32_t counts[kMaxParts][kBuckets];
+    for (int shift = 0; shift < key_bits; shift += kDigitBits) {
+#pragma omp parallel num_threads(parts)
+      {
+#pragma omp for schedule(static)
+        for (int p = 0; p < parts; ++p) {
+          uint32_t* count = counts[p];
+          std::fill_n(count, kBuckets, 0u);
+          const int lo = static_cast<int>(static_cast<int64_t>(n) * p / parts);
+          const int hi = static_cast<int>(static_cast<int64_t>(n) * (p + 1) / parts);
+          for (int i = lo; i < hi; ++i) ++count[(src_k[i] >> shift) & (kBuckets - 1)];
+        }
+#pragma omp single
+        {
+          uint32_t sum = 0;
+          for (uint32_t b = 0; b < kBuckets; ++b)
+            for (int p = 0; p < parts; ++p) {
+              const uint32_t c = counts[p][b];
+              counts[p][b] = sum;
+              sum += c;
+            }
+        }
+#pragma omp for schedule(static)
+        for (int p = 0; p < parts; ++p) {
+          uint32_t* count = counts[p];
+          const int lo = static_cast<int>(static_cast<int64_t>(n) * p / parts);
+          const int hi = static_cast<int>(static_cast<int64_t>(n) * (p + 1) / parts);
+          for (int i = lo; i < hi; ++i) {
+            const uint32_t slot = count[(src_k[i] >> shift) & (kBuckets - 1)]++;
+            dst_k[slot] = src_k[i];
+            dst_v[slot] = src_v[i];
+          }
+        }
+      }
+      std::swap(src_k, dst_k);
+      std::swap(src_v, dst_v);
+    }
+    if (src_k != keys) {
+      std::copy_n(src_k, n, keys);
+      std::copy_n(src_v, n, values);
+    }
+    return;
+  }
   uint32_t count[kBuckets];
   for (int shift = 0; shift < key_bits; shift += kDigitBits) {
     std::fill_n(count, kBuckets, 0u);
@@ -68,14 +119,16 @@ void CellTable::Reset(const GridGeometry& geometry) {
   const uint32_t cells = geometry.num_cells();
   key_bits_ = 1;
   while (key_bits_ < 32 && (1u << key_bits_) < cells) ++key_bits_;
-  spans_.assign(cells, Span{});
   occupied_.assign(cells / 64 + 2, 0);
+  rank_.assign(occupied_.size(), 0);
+  starts_.assign(1, 0);
   n_ = 0;
 }
 
 void CellTable::Reserve(int n) {
   const std::size_t m = static_cast<std::size_t>(std::max(n, 0));
   keys_.reserve(m);
+  starts_.reserve(m + 1);
   order_.reserve(m);
   key_scratch_.reserve(m);
   order_scratch_.reserve(m);
@@ -83,21 +136,23 @@ void CellTable::Reserve(int n) {
 
 void CellTable::Build(const uint32_t* cell_ids, int n) {
   // Empty the cells the previous build filled (their ids are still in keys_).
-  for (int s = 0; s < n_; ++s) {
-    spans_[keys_[s]] = Span{};
-    occupied_[keys_[s] >> 6] = 0;
-  }
+  for (int s = 0; s < n_; ++s) occupied_[keys_[s] >> 6] = 0;
   n_ = std::max(n, 0);
   keys_.resize(n_);
   order_.resize(n_);
   std::copy_n(cell_ids, n_, keys_.data());
   std::iota(order_.begin(), order_.end(), 0u);
   RadixSortPairs(keys_.data(), order_.data(), n_, key_bits_, key_scratch_, order_scratch_);
+  starts_.clear();
   for (int s = 0; s < n_; ++s) {
-    Span& span = spans_[keys_[s]];
-    if (s == 0 || keys_[s] != keys_[s - 1]) span.begin = static_cast<uint32_t>(s);
-    span.end = static_cast<uint32_t>(s + 1);
+    if (s == 0 || keys_[s] != keys_[s - 1]) starts_.push_back(static_cast<uint32_t>(s));
     occupied_[keys_[s] >> 6] |= uint64_t{1} << (keys_[s] & 63);
+  }
+  starts_.push_back(static_cast<uint32_t>(n_));
+  uint32_t rank = 0;
+  for (std::size_t w = 0; w < occupied_.size(); ++w) {
+    rank_[w] = rank;
+    rank += static_cast<uint32_t>(__builtin_popcountll(occupied_[w]));
   }
 }
 

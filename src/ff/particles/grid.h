@@ -1,8 +1,9 @@
 // Uniform grid neighbour search of the particle simulation (thesis 5.2.4, after Grand 2007 and
 // Harada 2007): space is cut into cubic cells one particle diameter wide, so every particle
 // that can touch a given one lies in the 3^3 cells around its own. A particle set is binned by
-// sorting it on cell id (LSD radix sort, no allocation once sized); a per-cell table of
-// [begin, end) slots into the sorted order then answers "who is in this cell" in O(1).
+// sorting it on cell id (LSD radix sort, no allocation once sized); occupancy bits with a
+// rank per 64-bit word and the first slot of each occupied cell then answer "who is in this
+// cell" in O(1).
 //
 // Cell ids run z-fastest, so the three cells (i, j, k-1..k+1) are consecutive ids and their
 // particles one contiguous run of the sorted order: a 27-cell query is at most 9 runs, each a
@@ -52,10 +53,12 @@ struct GridGeometry {
 
 /// Stable LSD radix sort of n (key, value) pairs by key, 11-bit digits; only the low
 /// `key_bits` bits are looked at. The scratch vectors grow to n once and are then reused.
+/// From kParallelSortMin pairs on, each pass runs in parts on all cores (the same result).
+constexpr int kParallelSortMin = 16384;
 void RadixSortPairs(uint32_t* keys, uint32_t* values, int n, int key_bits,
                     std::vector<uint32_t>& key_scratch, std::vector<uint32_t>& value_scratch);
 
-/// One particle set binned into the grid: sorted order plus [begin, end) per cell.
+/// One particle set binned into the grid: sorted order plus the occupied cells and their slots.
 class CellTable {
  public:
   /// Sizes the per-cell table for `geometry` (all cells empty). Allocates; call once.
@@ -74,9 +77,13 @@ class CellTable {
   const GridGeometry& geometry() const { return geometry_; }
 
   /// Sorted slots [b, e) of the particles in the `count` (1 to 3) consecutive cells from
-  /// `first`; b >= e when they are all empty. The occupancy bits (one per cell, a table small
-  /// enough to stay in cache) say which cells hold particles, so only the first and the last
-  /// occupied cell's spans are read (consecutive cells hold consecutive slots).
+  /// `first`; b >= e when they are all empty. The occupancy bits (one per cell) say which
+  /// cells hold particles; a cell's first slot is found by its rank among the occupied cells
+  /// (a popcount prefix per 64-bit word) in a compact array of the occupied cells' first slots,
+  /// and consecutive cells hold consecutive slots, so the next occupied cell's first slot ends
+  /// the run. Bits, ranks and first slots are small enough to stay in cache (for the room's
+  /// 512,000 cells: 64 KB + 32 KB + 4 bytes per occupied cell, where a [begin, end) per cell
+  /// took 4 MB).
   void Range(uint32_t first, int count, uint32_t& b, uint32_t& e) const {
     const uint32_t word = first >> 6, bit = first & 63;
     uint64_t bits = occupied_[word] >> bit;
@@ -87,19 +94,23 @@ class CellTable {
       e = 0;
       return;
     }
-    b = spans_[first + static_cast<uint32_t>(__builtin_ctzll(bits))].begin;
-    e = spans_[first + 63 - static_cast<uint32_t>(__builtin_clzll(bits))].end;
+    b = starts_[Rank(first + static_cast<uint32_t>(__builtin_ctzll(bits)))];
+    e = starts_[Rank(first + 63 - static_cast<uint32_t>(__builtin_clzll(bits))) + 1];
   }
 
  private:
-  struct Span {
-    uint32_t begin = UINT32_MAX, end = 0;  // empty
-  };
+  // How many occupied cells precede cell c.
+  uint32_t Rank(uint32_t c) const {
+    const uint32_t word = c >> 6, bit = c & 63;
+    return rank_[word] +
+           static_cast<uint32_t>(__builtin_popcountll(occupied_[word] & ((uint64_t{1} << bit) - 1)));
+  }
   GridGeometry geometry_;
   int key_bits_ = 1;
   int n_ = 0;
-  std::vector<Span> spans_;  // per cell
   std::vector<uint64_t> occupied_;  // one bit per cell (and a spare word): the cell holds particles
+  std::vector<uint32_t> rank_;      // per word of occupied_: occupied cells in the words before
+  std::vector<uint32_t> starts_;    // first slot of each occupied cell in cell order, then n
   std::vector<uint32_t> keys_, order_, key_scratch_, order_scratch_;
 };
 

@@ -6,6 +6,8 @@
 #include <limits>
 #include <random>
 
+#include <omp.h>
+
 #ifdef __AVX2__
 #include <immintrin.h>
 #endif
@@ -89,103 +91,8 @@ struct ContactParams {
   float diameter, diameter2, spring, damping, shear;
 };
 
-// Candidate neighbours gathered per particle before the vectorised contact pass.
-constexpr int kCandidates = 256;
-// A particle is fast when it would cross half the neighbour skin within this many sub-steps;
-// fast particles are handled without lists while they are at most 1 / kFastFraction of all.
-constexpr float kFastSubsteps = 4;
-constexpr int kFastFraction = 32;
-
-// Sums the contact accelerations on particle i (position p, velocity v) from the n candidates
-// (X, Y, Z, velocities VX..; 32-byte aligned, n a multiple of 8, padded with far-away
-// dummies). The particle itself, if among them, sits at distance 0 and is skipped by the
-// d2 > 0 test. With AVX2, blocks of 8 lanes with per-lane sums (the candidates are few: those
-// in contact; an auto-vectorised loop would run them through its scalar remainder).
-inline void Accumulate(const float* X, const float* Y, const float* Z, const float* VX,
-                       const float* VY, const float* VZ, int n, float px, float py, float pz,
-                       float vx, float vy, float vz, const ContactParams& c, float& ax, float& ay,
-                       float& az) {
-#ifdef __AVX2__
-  const __m256 ppx = _mm256_set1_ps(px), ppy = _mm256_set1_ps(py), ppz = _mm256_set1_ps(pz);
-  const __m256 pvx = _mm256_set1_ps(vx), pvy = _mm256_set1_ps(vy), pvz = _mm256_set1_ps(vz);
-  const __m256 diameter = _mm256_set1_ps(c.diameter), diameter2 = _mm256_set1_ps(c.diameter2);
-  const __m256 tiny = _mm256_set1_ps(1e-16f), one = _mm256_set1_ps(1.0f);
-  const __m256 spring = _mm256_set1_ps(c.spring), normal = _mm256_set1_ps(c.damping - c.shear);
-  const __m256 shear = _mm256_set1_ps(c.shear);
-  __m256 sx = _mm256_setzero_ps(), sy = _mm256_setzero_ps(), sz = _mm256_setzero_ps();
-  for (int j = 0; j < n; j += 8) {
-    const __m256 dx = _mm256_sub_ps(_mm256_load_ps(X + j), ppx);
-    const __m256 dy = _mm256_sub_ps(_mm256_load_ps(Y + j), ppy);
-    const __m256 dz = _mm256_sub_ps(_mm256_load_ps(Z + j), ppz);
-    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
-    const __m256 touch = _mm256_and_ps(_mm256_cmp_ps(d2, diameter2, _CMP_LT_OQ),
-                                       _mm256_cmp_ps(d2, tiny, _CMP_GT_OQ));
-    // 1 / |d| where touching, else 0 (the masked lanes then add exact zeros).
-    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(one, _mm256_sqrt_ps(d2)));
-    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
-    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, diameter));
-    const __m256 rvx = _mm256_sub_ps(_mm256_load_ps(VX + j), pvx);  // v_j - v_i
-    const __m256 rvy = _mm256_sub_ps(_mm256_load_ps(VY + j), pvy);
-    const __m256 rvz = _mm256_sub_ps(_mm256_load_ps(VZ + j), pvz);
-    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
-    // spring + normal damping along n; shear on the tangential part (v - vn n).
-    const __m256 fn = _mm256_fmsub_ps(normal, vn, _mm256_mul_ps(spring, overlap));
-    const __m256 sh = _mm256_and_ps(touch, shear);
-    sx = _mm256_add_ps(sx, _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx)));
-    sy = _mm256_add_ps(sy, _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy)));
-    sz = _mm256_add_ps(sz, _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz)));
-  }
-  alignas(32) float lx[8], ly[8], lz[8];
-  _mm256_store_ps(lx, sx);
-  _mm256_store_ps(ly, sy);
-  _mm256_store_ps(lz, sz);
-  float tx = 0, ty = 0, tz = 0;
-  for (int l = 0; l < 8; ++l) {
-    tx += lx[l];
-    ty += ly[l];
-    tz += lz[l];
-  }
-  ax += tx;
-  ay += ty;
-  az += tz;
-#else
-  float sx = 0, sy = 0, sz = 0;
-#pragma omp simd reduction(+ : sx, sy, sz) aligned(X, Y, Z, VX, VY, VZ : 32)
-  for (int j = 0; j < n; ++j) {
-    const float dx = X[j] - px, dy = Y[j] - py, dz = Z[j] - pz;
-    const float d2 = dx * dx + dy * dy + dz * dz;
-    const bool touch = d2 < c.diameter2 && d2 > 1e-16f;
-    const float inv = touch ? 1.0f / std::sqrt(d2) : 0.0f;
-    const float nx = dx * inv, ny = dy * inv, nz = dz * inv;
-    const float overlap = touch ? c.diameter - d2 * inv : 0.0f;
-    const float rvx = VX[j] - vx, rvy = VY[j] - vy, rvz = VZ[j] - vz;  // v_j - v_i
-    const float vn = rvx * nx + rvy * ny + rvz * nz;
-    // spring + normal damping along n; shear on the tangential part (v - vn n).
-    const float fn = -c.spring * overlap + (c.damping - c.shear) * vn;
-    const float shear = touch ? c.shear : 0.0f;
-    sx += fn * nx + shear * rvx;
-    sy += fn * ny + shear * rvy;
-    sz += fn * nz + shear * rvz;
-  }
-  ax += sx;
-  ay += sy;
-  az += sz;
-#endif
-}
-
-// A wall on one axis: penetration pen > 0 (radius minus distance to the wall), `a` the axis
-// velocity component, (t1, t2) the tangential components. Equivalent to a pair contact with a
-// body at rest on the other side of the wall.
-inline void Wall(float pen, float sign, float va, float vt1, float vt2, const ContactParams& c,
-                 float& aa, float& at1, float& at2) {
-  if (pen <= 0) return;
-  aa += sign * c.spring * pen - c.damping * va;
-  at1 -= c.shear * vt1;
-  at2 -= c.shear * vt2;
-}
-
-// The acceleration of particle i from one neighbour j, the same terms as Accumulate (scalar,
-// for the few fast particles). Swapping i and j negates it exactly.
+// The acceleration of particle i from one neighbour j, the contact terms of the sub-step
+// (scalar: the fast particles and the fallback without AVX2). Swapping i and j negates it exactly.
 inline Eigen::Vector3f PairAccel(float px, float py, float pz, float vx, float vy, float vz, float qx,
                                  float qy, float qz, float wx, float wy, float wz,
                                  const ContactParams& c) {
@@ -199,6 +106,200 @@ inline Eigen::Vector3f PairAccel(float px, float py, float pz, float vx, float v
   const float vn = rvx * nx + rvy * ny + rvz * nz;
   const float fn = -c.spring * overlap + (c.damping - c.shear) * vn;
   return {fn * nx + c.shear * rvx, fn * ny + c.shear * rvy, fn * nz + c.shear * rvz};
+}
+
+// A particle is fast when it would cross half the neighbour skin within this many sub-steps;
+// fast particles are handled without lists while they are at most 1 / kFastFraction of all.
+constexpr float kFastSubsteps = 4;
+constexpr int kFastFraction = 32;
+
+// The contact sums of one particle over parts of its list, 8 entries at a time (AVX2; a scalar
+// loop without). Template flags: kVelocity (the set has velocities; otherwise its particles
+// are at rest: static, or dynamic and asleep), kScatter (the pair's reaction goes into
+// react[j]: the dynamic pairs j > i, which j does not evaluate), kAsleepOnly (only entries
+// whose packed w is set: neighbours j < i asleep, which do not evaluate the pair themselves).
+struct ContactSums {
+#ifdef __AVX2__
+  __m256 px, py, pz, vx, vy, vz, diameter, diameter2, tiny, one, spring, normal, shear;
+  __m256 sx, sy, sz;
+  ContactSums(float x, float y, float z, float u, float v, float w, const ContactParams& c)
+      : px(_mm256_set1_ps(x)), py(_mm256_set1_ps(y)), pz(_mm256_set1_ps(z)),
+        vx(_mm256_set1_ps(u)), vy(_mm256_set1_ps(v)), vz(_mm256_set1_ps(w)),
+        diameter(_mm256_set1_ps(c.diameter)), diameter2(_mm256_set1_ps(c.diameter2)),
+        tiny(_mm256_set1_ps(1e-16f)), one(_mm256_set1_ps(1.0f)), spring(_mm256_set1_ps(c.spring)),
+        normal(_mm256_set1_ps(c.damping - c.shear)), shear(_mm256_set1_ps(c.shear)),
+        sx(_mm256_setzero_ps()), sy(_mm256_setzero_ps()), sz(_mm256_setzero_ps()) {}
+  void Total(float& ax, float& ay, float& az) const {
+    alignas(32) float lx[8], ly[8], lz[8];
+    _mm256_store_ps(lx, sx);
+    _mm256_store_ps(ly, sy);
+    _mm256_store_ps(lz, sz);
+    float tx = 0, ty = 0, tz = 0;
+    for (int l = 0; l < 8; ++l) {
+      tx += lx[l];
+      ty += ly[l];
+      tz += lz[l];
+    }
+    ax = tx;
+    ay = ty;
+    az = tz;
+  }
+#else
+  float px, py, pz, vx, vy, vz;
+  ContactParams c;
+  float sx = 0, sy = 0, sz = 0;
+  ContactSums(float x, float y, float z, float u, float v, float w, const ContactParams& p)
+      : px(x), py(y), pz(z), vx(u), vy(v), vz(w), c(p) {}
+  void Total(float& ax, float& ay, float& az) const {
+    ax = sx;
+    ay = sy;
+    az = sz;
+  }
+#endif
+};
+
+#ifdef __AVX2__
+// Lanes 0-7 of X, Y, Z, W: the (x, y, z, w) of P[j[0..7]] (eight aligned 16-byte loads and a
+// 4 x 4 transpose in each 128-bit half).
+inline void Load8(const float* P, const uint32_t* j, __m256& X, __m256& Y, __m256& Z, __m256& W) {
+  auto at = [&](int l) { return _mm_load_ps(P + 4 * static_cast<std::size_t>(j[l])); };
+  const __m256 r0 = _mm256_insertf128_ps(_mm256_castps128_ps256(at(0)), at(4), 1);
+  const __m256 r1 = _mm256_insertf128_ps(_mm256_castps128_ps256(at(1)), at(5), 1);
+  const __m256 r2 = _mm256_insertf128_ps(_mm256_castps128_ps256(at(2)), at(6), 1);
+  const __m256 r3 = _mm256_insertf128_ps(_mm256_castps128_ps256(at(3)), at(7), 1);
+  const __m256 t0 = _mm256_unpacklo_ps(r0, r1);  // x0 x1 y0 y1 | x4 x5 y4 y5
+  const __m256 t1 = _mm256_unpackhi_ps(r0, r1);  // z0 z1 w0 w1 | z4 z5 w4 w5
+  const __m256 t2 = _mm256_unpacklo_ps(r2, r3);
+  const __m256 t3 = _mm256_unpackhi_ps(r2, r3);
+  X = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(1, 0, 1, 0));
+  Y = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(3, 2, 3, 2));
+  Z = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(1, 0, 1, 0));
+  W = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(3, 2, 3, 2));
+}
+#endif
+
+// Adds the contact accelerations on the particle of `s` from the list entries nb[q0, q1) of
+// the set with positions P (and velocities V when kVelocity); `safe` is a valid slot of the
+// set that stands in for the lanes past q1 (masked out). The same terms as PairAccel.
+// For the dynamic runs (kScatter or kAsleepOnly), `asleep` is set when an entry's w is (a
+// sleeping neighbour).
+template <bool kVelocity, bool kScatter, bool kAsleepOnly>
+inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t q1,
+                       const void* P_, const void* V_, uint32_t safe, void* react_,
+                       bool& asleep) {
+  const float* P = static_cast<const float*>(P_);
+  const float* V = static_cast<const float*>(V_);
+  float* react = static_cast<float*>(react_);
+#ifdef __AVX2__
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  for (uint32_t q = q0; q < q1; q += 8) {
+    // Eight entries (the rows have 8 spare entries: reading past q1 stays in the row); the
+    // lanes past q1 take `safe`.
+    const __m256i valid_i =
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(std::min(q1 - q, 8u))), lane);
+    alignas(32) uint32_t j[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(j),
+                       _mm256_blendv_epi8(_mm256_set1_epi32(static_cast<int>(safe)),
+                                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(nb + q)),
+                                          valid_i));
+    const __m256 valid = _mm256_castsi256_ps(valid_i);
+    __m256 X, Y, Z, W;
+    Load8(P, j, X, Y, Z, W);
+    const __m256 dx = _mm256_sub_ps(X, s.px), dy = _mm256_sub_ps(Y, s.py), dz = _mm256_sub_ps(Z, s.pz);
+    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+    __m256 touch = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(d2, s.diameter2, _CMP_LT_OQ),
+                                               _mm256_cmp_ps(d2, s.tiny, _CMP_GT_OQ)),
+                                 valid);
+    if (kScatter || kAsleepOnly) {
+      const __m256 sleeping = _mm256_and_ps(valid, _mm256_cmp_ps(W, _mm256_setzero_ps(), _CMP_NEQ_OQ));
+      asleep |= _mm256_movemask_ps(sleeping) != 0;
+      if (kAsleepOnly) touch = _mm256_and_ps(touch, sleeping);
+    }
+    const int mask = _mm256_movemask_ps(touch);
+    if (mask == 0) continue;  // no lane touches: every term would be an exact zero
+    // 1 / |d| where touching, else 0 (the masked lanes then add exact zeros).
+    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(s.one, _mm256_sqrt_ps(d2)));
+    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
+    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, s.diameter));
+    __m256 rvx, rvy, rvz;  // v_j - v_i
+    if (kVelocity) {
+      __m256 VX, VY, VZ, VW;
+      Load8(V, j, VX, VY, VZ, VW);
+      rvx = _mm256_sub_ps(VX, s.vx);
+      rvy = _mm256_sub_ps(VY, s.vy);
+      rvz = _mm256_sub_ps(VZ, s.vz);
+    } else {
+      rvx = _mm256_sub_ps(_mm256_setzero_ps(), s.vx);
+      rvy = _mm256_sub_ps(_mm256_setzero_ps(), s.vy);
+      rvz = _mm256_sub_ps(_mm256_setzero_ps(), s.vz);
+    }
+    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
+    // spring + normal damping along n; shear on the tangential part (v - vn n).
+    const __m256 fn = _mm256_fmsub_ps(s.normal, vn, _mm256_mul_ps(s.spring, overlap));
+    const __m256 sh = _mm256_and_ps(touch, s.shear);
+    const __m256 fx = _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx));
+    const __m256 fy = _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy));
+    const __m256 fz = _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz));
+    s.sx = _mm256_add_ps(s.sx, fx);
+    s.sy = _mm256_add_ps(s.sy, fy);
+    s.sz = _mm256_add_ps(s.sz, fz);
+    if (kScatter) {
+      // Back to one (x, y, z, 0) per entry (e_k: entries k | k + 4), subtracted from every
+      // lane's react row: the lanes not touching hold exact zeros (those past q1 point at
+      // `safe`), so no branch on the mask.
+      const __m256 u0 = _mm256_unpacklo_ps(fx, fy), u1 = _mm256_unpackhi_ps(fx, fy);
+      const __m256 u2 = _mm256_unpacklo_ps(fz, _mm256_setzero_ps());
+      const __m256 u3 = _mm256_unpackhi_ps(fz, _mm256_setzero_ps());
+      const __m256 e0 = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(1, 0, 1, 0));
+      const __m256 e1 = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(3, 2, 3, 2));
+      const __m256 e2 = _mm256_shuffle_ps(u1, u3, _MM_SHUFFLE(1, 0, 1, 0));
+      const __m256 e3 = _mm256_shuffle_ps(u1, u3, _MM_SHUFFLE(3, 2, 3, 2));
+      auto sub = [&](uint32_t slot, __m128 f) {
+        float* r = react + 4 * static_cast<std::size_t>(slot);
+        _mm_store_ps(r, _mm_sub_ps(_mm_load_ps(r), f));
+      };
+      sub(j[0], _mm256_castps256_ps128(e0));
+      sub(j[1], _mm256_castps256_ps128(e1));
+      sub(j[2], _mm256_castps256_ps128(e2));
+      sub(j[3], _mm256_castps256_ps128(e3));
+      sub(j[4], _mm256_extractf128_ps(e0, 1));
+      sub(j[5], _mm256_extractf128_ps(e1, 1));
+      sub(j[6], _mm256_extractf128_ps(e2, 1));
+      sub(j[7], _mm256_extractf128_ps(e3, 1));
+    }
+  }
+#else
+  (void)safe;
+  for (uint32_t q = q0; q < q1; ++q) {
+    const std::size_t j = nb[q];
+    const float* pj = P + 4 * j;
+    if (kScatter || kAsleepOnly) asleep |= pj[3] != 0;
+    if (kAsleepOnly && pj[3] == 0) continue;
+    const float wx = kVelocity ? V[4 * j] : 0.0f, wy = kVelocity ? V[4 * j + 1] : 0.0f,
+                wz = kVelocity ? V[4 * j + 2] : 0.0f;
+    const Eigen::Vector3f a =
+        PairAccel(s.px, s.py, s.pz, s.vx, s.vy, s.vz, pj[0], pj[1], pj[2], wx, wy, wz, s.c);
+    s.sx += a.x();
+    s.sy += a.y();
+    s.sz += a.z();
+    if (kScatter) {
+      react[4 * j] -= a.x();
+      react[4 * j + 1] -= a.y();
+      react[4 * j + 2] -= a.z();
+    }
+  }
+#endif
+}
+
+// A wall on one axis: penetration pen > 0 (radius minus distance to the wall), `a` the axis
+// velocity component, (t1, t2) the tangential components. Equivalent to a pair contact with a
+// body at rest on the other side of the wall.
+inline void Wall(float pen, float sign, float va, float vt1, float vt2, const ContactParams& c,
+                 float& aa, float& at1, float& at2) {
+  if (pen <= 0) return;
+  aa += sign * c.spring * pen - c.damping * va;
+  at1 -= c.shear * vt1;
+  at2 -= c.shear * vt2;
 }
 
 #ifdef __AVX2__
@@ -270,6 +371,68 @@ inline void FilterRun(const float* SX, const float* SY, const float* SZ, uint32_
 #endif
 }
 
+// FilterRun for the dynamic set, split at slot `self` (excluded): the kept slots j > self go to
+// out_up (from count_up on), those j < self to out_lo (from count_lo on), each in slot order;
+// writes are clamped as in FilterRun (limit for both).
+inline void FilterRunSplit(const float* SX, const float* SY, const float* SZ, uint32_t b, uint32_t e,
+                           float px, float py, float pz, float cut2, uint32_t self,
+                           const uint8_t* skip, uint32_t* out_up, uint32_t& count_up,
+                           uint32_t* out_lo, uint32_t& count_lo, uint32_t limit) {
+#ifdef __AVX2__
+  const __m256 vx = _mm256_set1_ps(px), vy = _mm256_set1_ps(py), vz = _mm256_set1_ps(pz);
+  const __m256 vc = _mm256_set1_ps(cut2);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256i vself = _mm256_set1_epi32(static_cast<int>(self));
+  for (uint32_t j = b; j < e; j += 8) {
+    const uint32_t left = e - j;
+    __m256 x, y, z;
+    uint32_t valid = 0xffu;
+    if (left >= 8) {
+      x = _mm256_loadu_ps(SX + j);
+      y = _mm256_loadu_ps(SY + j);
+      z = _mm256_loadu_ps(SZ + j);
+    } else {  // the tail: masked loads read nothing past e
+      const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(left)), lane);
+      x = _mm256_maskload_ps(SX + j, m);
+      y = _mm256_maskload_ps(SY + j, m);
+      z = _mm256_maskload_ps(SZ + j, m);
+      valid = (1u << left) - 1;
+    }
+    const __m256 dx = _mm256_sub_ps(x, vx), dy = _mm256_sub_ps(y, vy), dz = _mm256_sub_ps(z, vz);
+    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+    uint32_t keep = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
+    if (skip)
+      for (uint32_t t = keep; t != 0; t &= t - 1) {
+        const int l = __builtin_ctz(t);
+        if (skip[j + l]) keep &= ~(1u << l);
+      }
+    const __m256i slots = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(j)), lane);
+    const uint32_t above = static_cast<uint32_t>(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(slots, vself))));
+    const uint32_t below = static_cast<uint32_t>(
+        _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(vself, slots))));
+    const uint32_t up = keep & above, lo = keep & below;
+    const __m256i pu = _mm256_load_si256(reinterpret_cast<const __m256i*>(kPack.lanes[up]));
+    const __m256i pl = _mm256_load_si256(reinterpret_cast<const __m256i*>(kPack.lanes[lo]));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_up + std::min(count_up, limit)),
+                        _mm256_permutevar8x32_epi32(slots, pu));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_lo + std::min(count_lo, limit)),
+                        _mm256_permutevar8x32_epi32(slots, pl));
+    count_up += static_cast<uint32_t>(__builtin_popcount(up));
+    count_lo += static_cast<uint32_t>(__builtin_popcount(lo));
+  }
+#else
+  for (uint32_t j = b; j < e; ++j) {
+    const float dx = SX[j] - px, dy = SY[j] - py, dz = SZ[j] - pz;
+    const bool keep = (dx * dx + dy * dy + dz * dz < cut2) & (j != self) & !(skip && skip[j]);
+    out_up[std::min(count_up, limit)] = j;
+    out_lo[std::min(count_lo, limit)] = j;
+    count_up += keep & (j > self);
+    count_lo += keep & (j < self);
+  }
+#endif
+}
+
 void CheckFinite(const std::vector<Eigen::Vector3f>& p, const char* what) {
   for (std::size_t i = 0; i < p.size(); ++i)
     FF_CHECK(p[i].allFinite(), what, ": point ", i, " is not finite");
@@ -318,6 +481,17 @@ void ParticleSystem::FixedSet::Build(const GridGeometry& g, const Eigen::Vector3
       vz[s] = (*v)[i].z();
     }
   });
+  Pack();
+}
+
+void ParticleSystem::FixedSet::Pack() {
+  const int m = size();
+  p4.resize(m);
+  v4.resize(vx.empty() ? 0 : m);
+  ParallelFor(0, m, [&](int s) {
+    p4[s] = Float4{x[s], y[s], z[s], 0.0f};
+    if (!vx.empty()) v4[s] = Float4{vx[s], vy[s], vz[s], 0.0f};
+  });
 }
 
 ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(options) {
@@ -328,13 +502,22 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
   for (auto* a : {&x_, &y_, &z_, &vx_, &vy_, &vz_, &tx_, &ty_, &tz_, &tvx_, &tvy_, &tvz_, &x0_,
                   &y0_, &z0_})
     a->resize(n);
-  for (auto* a : {&id_, &tid_, &cells_, &still_, &tstill_, &list_dyn_, &list_static_, &list_fg_})
+  for (auto* a : {&id_, &tid_, &cells_, &still_, &tstill_, &list_dyn_, &list_static_, &list_fg_,
+                  &list_up_})
     a->resize(n);
+  if (options_.solver == ContactSolver::kExplicit) {
+    // Parts of the contact pass: a few per thread (balanced by list lengths; each keeps its own
+    // row of reactions).
+    parts_ = std::max(1, NumThreads());
+    part_.assign(parts_ + 1, 0);
+    for (auto* a : {&p4_, &v4_, &own_}) a->resize(n);
+    react_.assign(n * static_cast<std::size_t>(parts_), Float4{});
+  }
   wake_.assign(n, 0);
   fast_.assign(n, 0);
-  for (auto* a : {&scache_n_, &srow_, &tsrow_}) a->resize(n);
-  scache_gen_.assign(n, 0);
-  for (auto* a : {&scache_x_, &scache_y_, &scache_z_}) a->resize(n);
+  for (auto* a : {&srow_, &tsrow_}) a->resize(n);
+  scache_head_.assign(n, StaticCacheHead{});
+  tscache_head_.assign(n, StaticCacheHead{});
   if (options_.solver == ContactSolver::kSoft) {
     for (auto* a : {&list_dyn_prev_, &list_static_prev_, &list_fg_prev_, &num_contacts_}) a->resize(n);
     row_.assign(n, UINT32_MAX);
@@ -434,6 +617,7 @@ void ParticleSystem::SetForeground(const std::vector<Eigen::Vector3f>& positions
     fg_.vy[s] = (py - by) * inv_dt;
     fg_.vz[s] = (pz - bz) * inv_dt;
   });
+  fg_.Pack();
   rebuild_ = true;
 }
 
@@ -469,7 +653,7 @@ void ParticleSystem::AddDynamic(const std::vector<Eigen::Vector3f>& positions,
     vz_[n_] = velocities[i].z();
     id_[n_] = next_id_++;
     srow_[n_] = static_cast<uint32_t>(n_);  // rows are slots at addition (none is ever removed)
-    scache_gen_[n_] = 0;                    // no cached static neighbours
+    scache_head_[n_].gen = 0;               // no cached static neighbours
     still_[n_] = 0;  // awake, and it wakes its neighbours
     if (options_.solver == ContactSolver::kSoft) {
       row_[n_] = UINT32_MAX;  // no contacts yet
@@ -529,8 +713,10 @@ void ParticleSystem::Rebin() {
     tid_[s] = id_[i];
     tstill_[s] = still_[i];
     tsrow_[s] = srow_[i];
+    tscache_head_[s] = scache_head_[i];
   });
   std::swap(srow_, tsrow_);
+  std::swap(scache_head_, tscache_head_);
   if (options_.solver == ContactSolver::kSoft) {
     ParallelFor(0, n_, [&](int s) {
       const uint32_t i = order[s];
@@ -574,9 +760,24 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   };
   // Dynamic neighbours at their build positions (x0_: the table bins those), so a list built
   // later for a woken particle is the one it would have got at the build. Fast particles
-  // find their own pairs.
-  add(table_, scratch.dyn, scratch.dyn_cell, x0_.data(), y0_.data(), z0_.data(),
-      fast_list_.empty() ? nullptr : fast_.data(), static_cast<uint32_t>(i));
+  // find their own pairs. First the slots after i, then those before it (the half list the
+  // explicit sub-step evaluates for both sides, then the rest); the two sides of a pair test
+  // the same distance (a - b = -(b - a) exactly), so j is in i's list exactly when i is in j's.
+  if (scratch.dyn_cell != cell) {
+    scratch.dyn.Gather(table_, ci, cj, ck);
+    scratch.dyn_cell = cell;
+  }
+  {
+    const uint8_t* skip = fast_list_.empty() ? nullptr : fast_.data();
+    const NeighbourRuns& runs = scratch.dyn;
+    uint32_t lo = 0;
+    for (int r = 0; r < runs.count; ++r)
+      FilterRunSplit(x0_.data(), y0_.data(), z0_.data(), runs.begin[r], runs.end[r], px, py, pz,
+                     cut2, static_cast<uint32_t>(i), skip, out, count, scratch.lower, lo, cap32);
+    list_up_[i] = count;
+    if (count + lo <= cap32) std::copy_n(scratch.lower, lo, out + count);
+    count += lo;
+  }
   const uint32_t nd = count;
   if (static_.size() > 0) {
     // The static neighbours cached within half the skin of here hold every static particle
@@ -585,23 +786,27 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
     // entries cost only a distance test. Otherwise query the grid and cache the result.
     const std::size_t row = srow_[i];
     uint32_t* cached = scache_.data() + row * cap;
-    const float ex = px - scache_x_[row], ey = py - scache_y_[row], ez = pz - scache_z_[row];
+    StaticCacheHead& head = scache_head_[i];
+    const float ex = px - head.x, ey = py - head.y, ez = pz - head.z;
     const float half_skin = 0.5f * options_.neighbour_skin_m;
-    if (scache_gen_[row] == static_gen_ && scache_cap_ == list_cap_ &&
+    if (head.gen == static_gen_ && scache_cap_ == list_cap_ &&
         ex * ex + ey * ey + ez * ez < half_skin * half_skin) {
-      const uint32_t m = scache_n_[row];
-      if (count + m <= cap32) std::copy_n(cached, m, out + count);
+      const uint32_t m = head.n;
+      // The explicit sub-step reads them from the cache row (the list keeps their room); the
+      // soft solver keeps per-entry state and needs them in the list.
+      if (count + m <= cap32 && options_.solver == ContactSolver::kSoft)
+        std::copy_n(cached, m, out + count);
       count += m;
     } else {
       add(static_.table, scratch.fixed, scratch.static_cell, static_.x.data(), static_.y.data(),
           static_.z.data(), nullptr, UINT32_MAX);
       if (count <= cap && scache_cap_ == list_cap_) {
         std::copy(out + nd, out + count, cached);
-        scache_n_[row] = count - nd;
-        scache_x_[row] = px;
-        scache_y_[row] = py;
-        scache_z_[row] = pz;
-        scache_gen_[row] = static_gen_;
+        head.n = count - nd;
+        head.x = px;
+        head.y = py;
+        head.z = pz;
+        head.gen = static_gen_;
       }
     }
   }
@@ -656,17 +861,21 @@ void ParticleSystem::BuildLists() {
     if (list_.size() < rows * list_stride()) list_.resize(rows * list_stride());
     if (scache_cap_ != list_cap_ || scache_.size() < rows * cap) {
       // A new row length (or more rows): the cached static neighbours are laid out anew.
-      scache_.resize(std::max(scache_.size(), rows * cap));
+      // (8 spare entries: the sub-step reads 8 at a time.)
+      scache_.resize(std::max(scache_.size(), rows * cap + 8));
       scache_cap_ = list_cap_;
       ++static_gen_;
     }
     if (soft && state_.size() < rows * cap) state_.resize(rows * cap);
+    if (lower_.size() < static_cast<std::size_t>(NumThreads()) * list_stride())
+      lower_.resize(static_cast<std::size_t>(NumThreads()) * list_stride());
     std::atomic<uint32_t> most{0};
     ParallelForDynamic(0, (n_ + kBatch - 1) / kBatch, 1, [&](int batch) {
       ListScratch scratch;
+      scratch.lower = lower_.data() + static_cast<std::size_t>(ThreadIndex()) * list_stride();
       const int end = std::min(n_, (batch + 1) * kBatch);
       for (int i = batch * kBatch; i < end; ++i) {
-        list_dyn_[i] = list_static_[i] = list_fg_[i] = 0;
+        list_dyn_[i] = list_static_[i] = list_fg_[i] = list_up_[i] = 0;
         if (fast_[i]) continue;
         // A sleeping particle needs no list (its awake neighbours' lists wake it; a woken
         // particle gets its list then), unless the foreground has come near it: then it wakes.
@@ -839,6 +1048,7 @@ void ParticleSystem::EndSubStep(bool woke, bool moved_far) {
       wake_[i] = 0;
       still_[i] = 1;
       ListScratch scratch;
+      scratch.lower = lower_.data() + static_cast<std::size_t>(ThreadIndex()) * list_stride();
       if (ListOf(i, scratch) > cap32) overflow.store(true, std::memory_order_relaxed);
     });
     if (overflow.load()) rebuild_ = true;
@@ -850,44 +1060,120 @@ void ParticleSystem::SubStep(float h) {
   if (n_ == 0) return;
   BeginSubStep();
   const StepConstants kc = Constants();
-  const float r = kc.r;
-  const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
-  const Eigen::Vector3f g = kc.g, lo = kc.lo, hi = kc.hi;
-  const uint32_t sleep_n = kc.sleep_n;
-  const float* X = x_.data();
-  const float* Y = y_.data();
-  const float* Z = z_.data();
-  const float* VX = vx_.data();
-  const float* VY = vy_.data();
-  const float* VZ = vz_.data();
-  const uint32_t* STILL = still_.data();
-  const float* SX = static_.x.data();
-  const float* SY = static_.y.data();
-  const float* SZ = static_.z.data();
-  const float* FX = fg_.x.data();
-  const float* FY = fg_.y.data();
-  const float* FZ = fg_.z.data();
-  const float* FVX = fg_.vx.data();
-  const float* FVY = fg_.vy.data();
-  const float* FVZ = fg_.vz.data();
-  const std::size_t stride = list_stride();
   std::atomic<bool> moved_far{false}, woke{false}, slept{false};
-  const int num_fast = static_cast<int>(fast_list_.size());
-  if (num_fast > 0) {
+  if (!fast_list_.empty()) {
     bool fast_woke = false;
     FastPass(h, fast_woke);
     if (fast_woke) woke.store(true);
   }
+  ContactPass(kc);
+  IntegratePass(kc, h, moved_far, woke, slept);
+  std::swap(x_, tx_);
+  std::swap(y_, ty_);
+  std::swap(z_, tz_);
+  std::swap(vx_, tvx_);
+  std::swap(vy_, tvy_);
+  std::swap(vz_, tvz_);
+  std::swap(still_, tstill_);
+  maybe_asleep_ = slept.load();
+  EndSubStep(woke.load(), moved_far.load());
+}
+
+void ParticleSystem::ContactPass(const StepConstants& k) {
+  const float r = k.r;
+  const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
+  const uint32_t sleep_n = k.sleep_n;
+  const bool any_fast = !fast_list_.empty();
+  const uint32_t* STILL = still_.data();
   const uint8_t* FAST = fast_.data();
-  const float* EAX = eax_.data();
-  const float* EAY = eay_.data();
-  const float* EAZ = eaz_.data();
-  ParallelForDynamic(0, n_, 256, [&](int i) {
-    if (num_fast > 0 && FAST[i]) return;  // FastPass moved it
-    const float px = X[i], py = Y[i], pz = Z[i];
-    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * stride;
-    const uint32_t nd = list_dyn_[i], ns = list_static_[i], nf = list_fg_[i];
-    const uint32_t still = STILL[i];
+  // The state interleaved (w: asleep), so that a neighbour is one aligned load.
+  ParallelFor(0, n_, [&](int i) {
+    p4_[i] = Float4{x_[i], y_[i], z_[i], STILL[i] >= sleep_n ? 1.0f : 0.0f};
+    v4_[i] = Float4{vx_[i], vy_[i], vz_[i], 0.0f};
+  });
+  // Parts of about equal work (list entries of the awake particles): each part's reactions
+  // go to its own row, so the sums are the same whichever thread runs which part.
+  {
+    uint64_t total = 0;
+    for (int i = 0; i < n_; ++i)
+      total += (any_fast && FAST[i]) || STILL[i] >= sleep_n
+                   ? 1u
+                   : 8u + list_dyn_[i] + list_static_[i] + list_fg_[i];
+    part_[0] = 0;
+    uint64_t sum = 0;
+    int p = 1;
+    for (int i = 0; i < n_ && p < parts_; ++i) {
+      sum += (any_fast && FAST[i]) || STILL[i] >= sleep_n
+                 ? 1u
+                 : 8u + list_dyn_[i] + list_static_[i] + list_fg_[i];
+      while (p < parts_ && sum * static_cast<uint64_t>(parts_) >= total * static_cast<uint64_t>(p))
+        part_[p++] = i + 1;
+    }
+    for (; p <= parts_; ++p) part_[p] = n_;
+  }
+  const Float4* P = p4_.data();
+  const Float4* V = v4_.data();
+  const Float4* SP = static_.p4.data();
+  const Float4* FP = fg_.p4.data();
+  const Float4* FV = fg_.v4.data();
+  const std::size_t stride = list_stride();
+  const bool lower = k.any_asleep;  // neighbours j < i asleep: only then i evaluates them
+  const uint32_t* SC = scache_.data();
+  const uint32_t* SROW = srow_.data();
+  const std::size_t scap = static_cast<std::size_t>(scache_cap_);
+#pragma omp parallel num_threads(parts_)
+  {
+    const int threads = omp_get_num_threads();
+    for (int part = omp_get_thread_num(); part < parts_; part += threads) {
+      Float4* react = react_.data() + static_cast<std::size_t>(part) * options_.max_dynamic;
+      for (int i = part_[part]; i < part_[part + 1]; ++i) {
+        if ((any_fast && FAST[i]) || STILL[i] >= sleep_n) continue;
+        const Float4 p = P[i], v = V[i];
+        ContactSums sums(p.x, p.y, p.z, v.x, v.y, v.z, c);
+        const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * stride;
+        const uint32_t nu = list_up_[i], nd = list_dyn_[i], ns = list_static_[i], nf = list_fg_[i];
+        const uint32_t self = static_cast<uint32_t>(i);
+        // The pairs j > i for both sides; of j < i only the sleeping ones (an awake j
+        // evaluates the pair itself); the static and foreground neighbours.
+        bool asleep = false;
+        ContactRun<true, true, false>(sums, nb, 0, nu, P, V, self, react, asleep);
+        if (lower) ContactRun<false, false, true>(sums, nb, nu, nd, P, nullptr, self, nullptr, asleep);
+        if (ns > 0)  // from the cached static neighbours (what the list's static part holds)
+          ContactRun<false, false, false>(sums, SC + static_cast<std::size_t>(SROW[i]) * scap, 0, ns,
+                                          SP, nullptr, 0, nullptr, asleep);
+        if (nf > 0)
+          ContactRun<true, false, false>(sums, nb, nd + ns, nd + ns + nf, FP, FV, 0, nullptr, asleep);
+        Float4& a = own_[i];
+        sums.Total(a.x, a.y, a.z);
+        a.w = asleep ? 1.0f : 0.0f;
+      }
+    }
+  }
+}
+
+void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic<bool>& moved_far,
+                                   std::atomic<bool>& woke, std::atomic<bool>& slept) {
+  const float r = kc.r;
+  const ContactParams c{2 * r, 4 * r * r, options_.spring, options_.damping, options_.shear};
+  const Eigen::Vector3f g = kc.g, lo = kc.lo, hi = kc.hi;
+  const uint32_t sleep_n = kc.sleep_n;
+  const bool any_fast = !fast_list_.empty();
+  const std::size_t stride = list_stride();
+  const std::size_t react_stride = static_cast<std::size_t>(options_.max_dynamic);
+  const int parts = parts_;
+  ParallelFor(0, n_, [&](int i) {
+    // The reactions the parts put on i (summed in part order), cleared for the next sub-step.
+    float rx = 0, ry = 0, rz = 0;
+    for (int part = 0; part < parts; ++part) {
+      Float4& e = react_[static_cast<std::size_t>(part) * react_stride + static_cast<std::size_t>(i)];
+      rx += e.x;
+      ry += e.y;
+      rz += e.z;
+      e = Float4{};
+    }
+    if (any_fast && fast_[i]) return;  // FastPass moved it
+    const float px = x_[i], py = y_[i], pz = z_[i];
+    const uint32_t still = still_[i];
     if (still >= sleep_n) {  // asleep: stays put (its awake neighbours wake it)
       tx_[i] = px;
       ty_[i] = py;
@@ -897,54 +1183,14 @@ void ParticleSystem::SubStep(float h) {
       Raise(slept);
       return;
     }
-    const float vx = VX[i], vy = VY[i], vz = VZ[i];
-    float ax = 0, ay = 0, az = 0;
-    // 1. Contacts with the listed neighbours. Lists are a few dozen entries, about half of
-    // them (most of the static ones) not touching: copy the touching neighbours' data into
-    // one contiguous candidate list (branch-free: every entry is written at the next free
-    // position and kept by advancing the count) and evaluate it in one vectorised pass
-    // (static candidates get zero velocity). The entries left out would add exact zeros.
-    alignas(32) float cx[kCandidates], cy[kCandidates], cz[kCandidates];
-    alignas(32) float cvx[kCandidates], cvy[kCandidates], cvz[kCandidates];
-    int count = 0;
-    auto flush = [&] {
-      // Pad to whole 8-lane vectors with far-away dummies (no contact), so no scalar
-      // remainder loop runs.
-      for (; count % 8 != 0; ++count) {
-        cx[count] = cy[count] = cz[count] = 1e18f;
-        cvx[count] = cvy[count] = cvz[count] = 0.0f;
-      }
-      Accumulate(cx, cy, cz, cvx, cvy, cvz, count, px, py, pz, vx, vy, vz, c, ax, ay, az);
-      count = 0;
-    };
-    // The touching entries of list part nb[q0, q1) of a set (velocities SVX.. or null for the
-    // static set, at rest), in list order. Branch-free: every entry is written at the next
-    // free position and kept by advancing the count. (An AVX2 version with gathers measured
-    // slower: the gathers cost more than the scalar copies.)
-    auto gather = [&](uint32_t q0, uint32_t q1, const float* SX_, const float* SY_,
-                      const float* SZ_, const float* SVX, const float* SVY, const float* SVZ) {
-      for (uint32_t q = q0; q < q1; ++q) {
-        if (count == kCandidates) flush();
-        const uint32_t j = nb[q];
-        const float qx = SX_[j], qy = SY_[j], qz = SZ_[j];
-        const float dx = qx - px, dy = qy - py, dz = qz - pz;
-        cx[count] = qx;
-        cy[count] = qy;
-        cz[count] = qz;
-        cvx[count] = SVX ? SVX[j] : 0.0f;
-        cvy[count] = SVY ? SVY[j] : 0.0f;
-        cvz[count] = SVZ ? SVZ[j] : 0.0f;
-        count += dx * dx + dy * dy + dz * dz < c.diameter2;
-      }
-    };
-    gather(0, nd, X, Y, Z, VX, VY, VZ);
-    gather(nd, nd + ns, SX, SY, SZ, nullptr, nullptr, nullptr);
-    gather(nd + ns, nd + ns + nf, FX, FY, FZ, FVX, FVY, FVZ);
-    flush();
-    if (num_fast > 0) {  // reactions of the fast particles touching it
-      ax += EAX[i];
-      ay += EAY[i];
-      az += EAZ[i];
+    const float vx = vx_[i], vy = vy_[i], vz = vz_[i];
+    // 1. The contacts: its own sums and the reactions of the pairs its neighbours evaluated.
+    const Float4 own = own_[i];
+    float ax = own.x + rx, ay = own.y + ry, az = own.z + rz;
+    if (any_fast) {  // reactions of the fast particles touching it
+      ax += eax_[i];
+      ay += eay_[i];
+      az += eaz_[i];
     }
     // The bounds as walls.
     Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
@@ -959,7 +1205,10 @@ void ParticleSystem::SubStep(float h) {
     const float nx = std::clamp(px + nvx * h, lo.x(), hi.x());
     const float ny = std::clamp(py + nvy * h, lo.y(), hi.y());
     const float nz = std::clamp(pz + nvz * h, lo.z(), hi.z());
-    const uint32_t next = NextStill(kc, still, s2, nb, nd, nf, woke);
+    const uint32_t* nb = list_.data() + static_cast<std::size_t>(i) * stride;
+    // (The wake scan only where the contact pass saw a sleeping neighbour in the list.)
+    const uint32_t next =
+        NextStill(kc, still, s2, nb, own.w != 0 ? list_dyn_[i] : 0u, list_fg_[i], woke);
     if (next >= sleep_n) {
       nvx = nvy = nvz = 0.0f;
       Raise(slept);
@@ -974,15 +1223,6 @@ void ParticleSystem::SubStep(float h) {
     // 3. Moved half the skin since the lists were built: they may miss a contact soon.
     CheckMoved(kc, i, nx, ny, nz, moved_far);
   });
-  std::swap(x_, tx_);
-  std::swap(y_, ty_);
-  std::swap(z_, tz_);
-  std::swap(vx_, tvx_);
-  std::swap(vy_, tvy_);
-  std::swap(vz_, tvz_);
-  std::swap(still_, tstill_);
-  maybe_asleep_ = slept.load();
-  EndSubStep(woke.load(), moved_far.load());
 }
 
 std::vector<Eigen::Vector3f> ParticleSystem::Positions() const {

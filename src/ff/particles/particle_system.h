@@ -8,7 +8,9 @@
 //   dynamic     simulated: gravity, contacts with all three sets, the bounds as walls
 // Each Step() advances `dt_s` in `substeps` equal sub-steps. A sub-step:
 //   1. for every awake dynamic particle (in parallel), sum the pair accelerations of every
-//      overlapping neighbour j in its neighbour list (d = p_j - p_i, n = d / |d|,
+//      overlapping neighbour j in its neighbour list (a dynamic pair once: by the lower
+//      slot, which hands the reaction to the other, or by the higher when the lower one is
+//      asleep; d = p_j - p_i, n = d / |d|,
 //      overlap = 2r - |d|, v = v_j - v_i):
 //        spring  -spring * overlap * n          (pushes apart)
 //        damping  damping * (v . n) n           (removes approach speed: inelastic)
@@ -197,10 +199,18 @@ class ParticleSystem {
   double simulated_time_s() const { return time_s_; }
 
  private:
+  // One particle's position or velocity interleaved (x, y, z, w), 16-byte aligned: the
+  // explicit sub-step loads a neighbour with one aligned load. w: 1 for a dynamic particle
+  // asleep at the start of the sub-step (positions), else 0.
+  struct alignas(16) Float4 {
+    float x = 0, y = 0, z = 0, w = 0;
+  };
   // A cell-sorted set of particles that do not move during a sub-step (static, foreground).
-  // Velocities only for the foreground (vx.. stay empty for the static set).
+  // Velocities only for the foreground (vx.. stay empty for the static set). p4 / v4: the same
+  // interleaved (Pack), for the explicit sub-step.
   struct FixedSet {
     std::vector<float> x, y, z, vx, vy, vz;
+    std::vector<Float4> p4, v4;
     std::vector<uint32_t> cells, kept;
     CellTable table;
     Eigen::Vector3f box_lo, box_hi;  // bounding box of the points (empty: lo > hi)
@@ -214,6 +224,8 @@ class ParticleSystem {
     // Keeps the points inside [lo, hi] and sorts them by cell into x.. (and vx.. when v).
     void Build(const GridGeometry& g, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi,
                const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>* v);
+    // Fills p4 (and v4 when the set has velocities) from x.. (vx..).
+    void Pack();
   };
 
   // What every sub-step pass of both solvers reads, from the options and the sub-step h.
@@ -276,10 +288,16 @@ class ParticleSystem {
   struct ListScratch {
     uint32_t dyn_cell = UINT32_MAX, static_cell = UINT32_MAX, fg_cell = UINT32_MAX;
     NeighbourRuns dyn, fixed, fg;
+    uint32_t* lower = nullptr;  // the dynamic slots j < i while the row is built (stride entries)
   };
   // Particle i's list from the build positions x0_..; returns its length (it was written only
   // when that is at most list_cap_).
   uint32_t ListOf(int i, ListScratch& scratch);
+  // The explicit sub-step's two passes: contact sums (own_, react_) over the parts, then the
+  // integration of every particle.
+  void ContactPass(const StepConstants& k);
+  void IntegratePass(const StepConstants& k, float h, std::atomic<bool>& moved_far,
+                     std::atomic<bool>& woke, std::atomic<bool>& slept);
   // The sub-step's opening and closing shared by both solvers: re-bin and rebuild when asked;
   // give the woken particles their lists and ask for a rebuild when one does not fit or some
   // particle has moved half the skin.
@@ -319,9 +337,22 @@ class ParticleSystem {
   // far particles have moved since.
   static constexpr int kListPad = 8;
   std::size_t list_stride() const { return static_cast<std::size_t>(list_cap_ + kListPad); }
-  std::vector<uint32_t> list_, list_dyn_, list_static_, list_fg_;
+  // The dynamic part of a row is split: first the list_up_[i] slots j > i (the pairs particle
+  // i evaluates for both sides in the explicit sub-step), then the slots j < i.
+  std::vector<uint32_t> list_, list_dyn_, list_static_, list_fg_, list_up_;
   int list_cap_ = 48;
   std::vector<float> x0_, y0_, z0_;
+  // Explicit sub-step (half lists): p4_ / v4_ the dynamic state interleaved (packed at the
+  // start of each sub-step); own_[i] particle i's summed contact accelerations (w: 1 when its
+  // list holds a sleeping dynamic neighbour, which it may have to wake); react_ the
+  // reactions of the pairs each part of the particles evaluated for the other side (one row of
+  // max_dynamic per part, summed into the particle's acceleration and cleared by the
+  // integration); part_ the parts' [begin, end) slots, balanced by list lengths (parts, not
+  // threads: the sums do not depend on the scheduling).
+  std::vector<Float4> p4_, v4_, own_, react_;
+  std::vector<uint32_t> lower_;  // per thread: ListScratch::lower
+  std::vector<int> part_;
+  int parts_ = 1;
   // Soft solver. Per list entry: accumulated normal impulse and shear impulse (per unit mass,
   // m/s), the previous lists' copies (for the carry-over at a rebuild) and per particle the
   // three walls' impulses. row_[slot]: the particle's row in the previous lists (UINT32_MAX:
@@ -347,13 +378,21 @@ class ParticleSystem {
   // static set), v + g h, and the active contacts per slot (0 past the dynamic ones: infinite
   // mass) as a float for the mass splitting.
   std::vector<float> iv_[2][3], sv_[3], split_;
-  // Static neighbours cached per particle (rows in order of addition; srow_[slot] is the row,
-  // permuted by Rebin): the slots of the static set within 2r + skin of where the row was
-  // built (scache_x_..), valid while scache_gen_[row] == static_gen_ (SetStatic and list
-  // growth bump it). Static particles never move, so a rebuild copies them instead of
-  // querying the static grid while the particle is within half the skin of that position.
-  std::vector<uint32_t> scache_, scache_n_, scache_gen_, srow_, tsrow_;
-  std::vector<float> scache_x_, scache_y_, scache_z_;
+  // Static neighbours cached per particle (rows of list_cap_ slots in order of addition;
+  // srow_[slot] is the row, permuted by Rebin): the slots of the static set within 2r + skin
+  // of where the row was built (its head), valid while the head's gen == static_gen_
+  // (SetStatic and list growth bump it). Static particles never move, so a rebuild keeps
+  // them instead of querying the static grid while the particle is within half the skin of
+  // that position. The explicit sub-step reads a particle's static neighbours from its row
+  // (list_static_[slot] of them; the list leaves their room unwritten), the soft solver from
+  // the list (a rebuild copies them there). The heads (where the row was built, how many
+  // slots, generation: one 32-byte line) are per slot, permuted by Rebin with the particles.
+  struct alignas(32) StaticCacheHead {
+    float x = 0, y = 0, z = 0;
+    uint32_t n = 0, gen = 0;
+  };
+  std::vector<uint32_t> scache_, srow_, tsrow_;
+  std::vector<StaticCacheHead> scache_head_, tscache_head_;  // per slot (permuted by Rebin)
   uint32_t static_gen_ = 1;
   int scache_cap_ = 0;
   bool rebuild_ = true;  // a set changed: re-bin and rebuild before the next sub-step

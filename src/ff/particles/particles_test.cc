@@ -663,6 +663,38 @@ TEST(SoftSolver, ClusterCollisionConservesMomentum) {
   EXPECT_LT(mean0, 0.3);
 }
 
+// The explicit sub-step evaluates each dynamic pair once (by the lower slot, which hands the
+// reaction to the other, summed per part of the particles): two 64-particle clusters colliding
+// in free space keep their momentum through the rebuilds, and the pairs act on both sides.
+TEST(Particles, ClusterCollisionConservesMomentumWithHalfLists) {
+  ParticleOptions o = FreeSpace();
+  o.sleep_speed_mps = 0;
+  ParticleSystem sys(o);
+  std::vector<Vector3f> p, v;
+  const float r = o.radius_m;
+  for (int side = 0; side < 2; ++side)
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j)
+        for (int k = 0; k < 4; ++k) {
+          p.emplace_back((side ? 0.03f : -0.12f) + i * 2.02f * r, j * 2.02f * r + side * 0.007f,
+                         k * 2.02f * r);
+          v.emplace_back(side ? -0.3f : 0.5f, side ? 0.02f : 0.0f, 0.0f);
+        }
+  sys.AddDynamic(p, v);
+  const Eigen::Vector3d p0 = sys.Stats().momentum;
+  const int64_t rebuilds = sys.neighbour_rebuilds();
+  for (int s = 0; s < 20; ++s) {
+    sys.Step();
+    ASSERT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
+  }
+  EXPECT_GT(sys.neighbour_rebuilds() - rebuilds, 10);
+  double mean0 = 0, mean1 = 0;
+  for (int n = 0; n < sys.num_dynamic(); ++n)
+    (sys.ids()[n] < 64 ? mean0 : mean1) += sys.velocity(n).x() / 64;
+  EXPECT_LT(mean0, 0.3);   // the first cluster was slowed ...
+  EXPECT_GT(mean1, -0.2);  // ... and the second one pushed back by the same pairs
+}
+
 TEST(Particles, SpawnFillsABoxAndRejectsTooMany) {
   ParticleOptions o;
   o.bounds_min_m = Vector3f(-0.2f, -0.2f, 0.0f);
