@@ -12,6 +12,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
@@ -39,14 +40,80 @@ struct TraceOptions {
   int min_points = 24;         // drop contours shorter than this (noise specks), points
   int normal_half_window = 3;  // tangent from the points this many steps before and after
   bool subpixel = true;        // refine crossings to the threshold crossing of the grey level
+  bool outer_only = false;     // leave out the borders of holes (only the regions' outer borders)
   void Check() const;
 };
 
 /// Traces the contours of the region of `image` (>= threshold, or < threshold when inverted),
 /// restricted to `mask` != 0 when `mask` is not empty (same size as `image`). Throws ff::Error
-/// on an empty image or a mask of another size.
+/// on an empty image or a mask of another size. (A ContourTracer keeps its buffers between
+/// calls; this function makes a new one each time.)
 void TraceContours(ImageView<const uint8_t> image, ImageView<const uint8_t> mask,
                    const TraceOptions& options, std::vector<Contour>& out);
+
+/// A mask given per image row as disjoint spans of pixels [x0, x1] (inclusive), sorted by row and
+/// then x: the foreground pass's region (the widgets' shrunk convex hulls) without a full-size
+/// mask image to clear, fill, erode and AND.
+class SpanMask {
+ public:
+  struct Span {
+    int y, x0, x1;
+  };
+
+  /// Empties the mask of an image of width x height.
+  void Reset(int width, int height);
+  /// Adds the convex hull of `contour`'s pixels shrunk by `erode_px`: the same pixels as
+  /// ConvexHullMask (cv::fillConvexPoly, then erosion by a (2 erode_px + 1) square with the
+  /// outside of the hull's bounding box as background), computed per row (each row of a convex
+  /// hull is one interval, so the erosion is a min / max of the interval ends over the rows).
+  void AddConvexHull(const Contour& contour, int erode_px);
+  /// Sorts and merges the spans added since Reset (overlapping or touching spans of a row become
+  /// one). Call it after the last AddConvexHull, before tracing; adding more needs another.
+  void Finish();
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  bool finished() const { return finished_; }
+  const std::vector<Span>& spans() const { return spans_; }
+  /// Bounding box of the spans (inclusive); empty() when there are none.
+  bool empty() const { return spans_.empty(); }
+  int min_x() const { return min_x_; }
+  int max_x() const { return max_x_; }
+  /// The mask as an image (255 inside, 0 outside), for tests and drawing.
+  void Render(Image<uint8_t>& mask) const;
+
+ private:
+  int width_ = 0, height_ = 0;
+  int min_x_ = 0, max_x_ = -1;
+  bool finished_ = true;
+  std::vector<Span> spans_;
+  std::vector<uint8_t> fill_;  // one hull's filled bounding box (scratch)
+  std::vector<int> first_, last_;
+  std::vector<int> points_, hull_;  // scratch: hull candidates, the hull (x, y pairs)
+};
+
+/// TraceContours with buffers kept between calls (no allocation per frame once they have grown;
+/// the output's contours are reused too). One tracer per thread.
+class ContourTracer {
+ public:
+  ContourTracer();
+  ~ContourTracer();
+  ContourTracer(ContourTracer&&) noexcept;
+  ContourTracer& operator=(ContourTracer&&) noexcept;
+
+  /// As TraceContours.
+  void Trace(ImageView<const uint8_t> image, ImageView<const uint8_t> mask,
+             const TraceOptions& options, std::vector<Contour>& out);
+  /// Restricted to the spans of `mask` (of the image's size; finished: see SpanMask::Finish):
+  /// the threshold is computed only inside them, in one pass, and only their bounding box is
+  /// traced. The same contours as TraceContours with mask.Render() as the mask.
+  void Trace(ImageView<const uint8_t> image, const SpanMask& mask, const TraceOptions& options,
+             std::vector<Contour>& out);
+
+ private:
+  struct Scratch;
+  std::unique_ptr<Scratch> scratch_;
+};
 
 /// Fills `mask` (resized to width x height) with 255 inside the convex hull of `contour`'s
 /// pixels, shrunk by `erode_px` (so the blurred rim of the widget stays outside), 0 elsewhere.

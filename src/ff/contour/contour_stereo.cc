@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "ff/core/error.h"
@@ -15,7 +16,7 @@ enum Move : unsigned char { kMatch = 0, kSkipLeft = 1, kSkipRight = 2 };
 
 // Buckets the usable crossings of `contours` by scanline, sorted by x within each row.
 void Bucket(const std::vector<Contour>& contours, int height, float min_abs_nx,
-            std::vector<int>& row_start, std::vector<Entry>& entries) {
+            std::vector<int>& row_start, std::vector<Entry>& entries, std::vector<int>& fill) {
   row_start.assign(height + 1, 0);
   for (const Contour& c : contours) {
     for (int i = 0; i < c.size(); ++i) {
@@ -27,7 +28,7 @@ void Bucket(const std::vector<Contour>& contours, int height, float min_abs_nx,
   }
   for (int y = 0; y < height; ++y) row_start[y + 1] += row_start[y];
   entries.resize(row_start[height]);
-  std::vector<int> fill(row_start.begin(), row_start.end() - 1);
+  fill.assign(row_start.begin(), row_start.end() - 1);
   for (int ci = 0; ci < static_cast<int>(contours.size()); ++ci) {
     const Contour& c = contours[ci];
     for (int i = 0; i < c.size(); ++i) {
@@ -151,34 +152,78 @@ float MatchScanline(const Entry* P, int np, const Entry* Q, int nq, const Contou
   return C[static_cast<size_t>(np) * W + nq];
 }
 
-void MatchContours(const std::vector<Contour>& left, const std::vector<Contour>& right, int height,
-                   const ContourStereoOptions& options, ContourStereoScratch& s,
-                   ContourDisparities& out) {
+void BucketCrossings(const std::vector<Contour>& contours, int view, int height,
+                     const ContourStereoOptions& options, ContourStereoScratch& buckets) {
   options.Check();
   FF_CHECK(height > 0, "MatchContours: height must be positive");
+  FF_CHECK(view == 0 || view == 1, "BucketCrossings: view must be 0 (left) or 1 (right)");
   const float min_abs_nx = static_cast<float>(
       std::cos(static_cast<double>(options.max_normal_angle_deg) * M_PI / 180.0));
-  Bucket(left, height, min_abs_nx, s.row_start_l, s.entries_l);
-  Bucket(right, height, min_abs_nx, s.row_start_r, s.entries_r);
+  if (view == 0) {
+    Bucket(contours, height, min_abs_nx, buckets.row_start_l, buckets.entries_l, buckets.fill_l);
+  } else {
+    Bucket(contours, height, min_abs_nx, buckets.row_start_r, buckets.entries_r, buckets.fill_r);
+  }
+}
+
+void ResetDisparities(const std::vector<Contour>& left, ContourDisparities& out) {
   out.disparity.resize(left.size());
   for (size_t c = 0; c < left.size(); ++c) out.disparity[c].assign(left[c].size(), kNaN);
   out.matched = 0;
-  std::vector<int>& match = s.match;
-  for (int y = 0; y < height; ++y) {
-    const int l0 = s.row_start_l[y], nl = s.row_start_l[y + 1] - l0;
-    const int r0 = s.row_start_r[y], nr = s.row_start_r[y + 1] - r0;
+}
+
+int MatchRows(const ContourStereoScratch& b, int y0, int y1, const ContourStereoOptions& options,
+              ContourStereoScratch& dp, ContourDisparities& out) {
+  const int height = static_cast<int>(b.row_start_l.size()) - 1;
+  FF_CHECK(height > 0 && static_cast<int>(b.row_start_r.size()) == height + 1,
+           "MatchRows: both views must be bucketed for the same height");
+  FF_CHECK(0 <= y0 && y0 <= y1 && y1 <= height, "MatchRows: rows [", y0, ", ", y1,
+           ") outside [0, ", height, ")");
+  int matched = 0;
+  std::vector<int>& match = dp.match;
+  for (int y = y0; y < y1; ++y) {
+    const int l0 = b.row_start_l[y], nl = b.row_start_l[y + 1] - l0;
+    const int r0 = b.row_start_r[y], nr = b.row_start_r[y + 1] - r0;
     if (nl == 0 || nr == 0) continue;
     match.resize(nl);
-    MatchScanline(s.entries_l.data() + l0, nl, s.entries_r.data() + r0, nr, options, s,
+    MatchScanline(b.entries_l.data() + l0, nl, b.entries_r.data() + r0, nr, options, dp,
                   match.data());
     for (int i = 0; i < nl; ++i) {
       if (match[i] < 0) continue;
-      const Entry& p = s.entries_l[l0 + i];
-      const Entry& q = s.entries_r[r0 + match[i]];
+      const Entry& p = b.entries_l[l0 + i];
+      const Entry& q = b.entries_r[r0 + match[i]];
       out.disparity[p.contour][p.point] = p.x - q.x;
-      ++out.matched;
+      ++matched;
     }
   }
+  return matched;
+}
+
+int BalancedRowSplit(const ContourStereoScratch& b) {
+  const int height = static_cast<int>(b.row_start_l.size()) - 1;
+  FF_CHECK(height > 0 && static_cast<int>(b.row_start_r.size()) == height + 1,
+           "BalancedRowSplit: both views must be bucketed for the same height");
+  auto work = [&](int y) {
+    return static_cast<int64_t>(b.row_start_l[y + 1] - b.row_start_l[y]) *
+           (b.row_start_r[y + 1] - b.row_start_r[y]);
+  };
+  int64_t total = 0;
+  for (int y = 0; y < height; ++y) total += work(y);
+  int64_t sum = 0;
+  int y = 0;
+  while (y < height && 2 * sum < total) sum += work(y++);
+  // Row y - 1 goes to the half that it unbalances less: the halves differ by at most its work.
+  if (y > 0 && 2 * sum - total > total - 2 * (sum - work(y - 1))) --y;
+  return y;
+}
+
+void MatchContours(const std::vector<Contour>& left, const std::vector<Contour>& right, int height,
+                   const ContourStereoOptions& options, ContourStereoScratch& s,
+                   ContourDisparities& out) {
+  BucketCrossings(left, 0, height, options, s);
+  BucketCrossings(right, 1, height, options, s);
+  ResetDisparities(left, out);
+  out.matched = MatchRows(s, 0, height, options, s, out);
 }
 
 }  // namespace ff::contour

@@ -55,6 +55,7 @@ struct ContourStereoScratch {
   };
   std::vector<int> row_start_l, row_start_r;
   std::vector<Entry> entries_l, entries_r;
+  std::vector<int> fill_l, fill_r;  // bucketing cursors per row
   std::vector<float> cost, last_disparity;
   std::vector<unsigned char> move;
   std::vector<int> match;
@@ -64,6 +65,28 @@ struct ContourStereoScratch {
 void MatchContours(const std::vector<Contour>& left, const std::vector<Contour>& right, int height,
                    const ContourStereoOptions& options, ContourStereoScratch& scratch,
                    ContourDisparities& out);
+
+/// MatchContours in steps, for callers that spread one pair over threads:
+///   BucketCrossings(left, 0, ...), BucketCrossings(right, 1, ...), ResetDisparities(left, out)
+///   (any order, any threads), then MatchRows over row ranges that cover [0, height) once, each
+///   with its own `dp` scratch (ranges on different threads write different points of `out`).
+/// MatchContours is these steps on one thread.
+///
+/// Buckets the usable crossings of one view's contours (`view` 0: left, 1: right) by scanline,
+/// sorted by x, into `buckets`.
+void BucketCrossings(const std::vector<Contour>& contours, int view, int height,
+                     const ContourStereoOptions& options, ContourStereoScratch& buckets);
+/// Sizes `out` for `left` with every disparity NaN and `matched` 0.
+void ResetDisparities(const std::vector<Contour>& left, ContourDisparities& out);
+/// Matches scanlines [y0, y1) with the crossings in `buckets` (both views bucketed, same height)
+/// and the DP buffers of `dp`; writes the matched left points' disparities into `out` and
+/// returns how many it matched (the caller adds them to out.matched).
+int MatchRows(const ContourStereoScratch& buckets, int y0, int y1,
+              const ContourStereoOptions& options, ContourStereoScratch& dp,
+              ContourDisparities& out);
+/// The row that splits [0, height) of the bucketed pair into two ranges of about equal DP work
+/// (the sum of |P| |Q| over the rows).
+int BalancedRowSplit(const ContourStereoScratch& buckets);
 
 /// The DP of Eq. 3.1 on one scanline, for tests and callers with their own lists: P and Q are
 /// the sorted entries of the left and right scanline; `match[i]` receives the index into Q

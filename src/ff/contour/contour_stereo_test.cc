@@ -4,6 +4,7 @@
 #include "ff/contour/contour_stereo.h"
 
 #include <cmath>
+#include <cstdint>
 
 #include <gtest/gtest.h>
 
@@ -74,6 +75,51 @@ TEST(ContourStereo, RecoversKnownSubpixelDisparities) {
     EXPECT_GT(n, 60);
     EXPECT_LT(std::abs(sum_err / n_steep), 0.05);
   }
+}
+
+TEST(ContourStereo, RowsSplitInTwoGiveTheSameDisparities) {
+  const std::vector<Blob> left = {{60, 60, 22, 35}, {170, 55, 30, 25}, {120, 100, 15, 12}};
+  const std::vector<Blob> right = {
+      {60 - 17.35f, 60, 22, 35}, {170 - 41.8f, 55, 30, 25}, {120 - 9.5f, 100, 15, 12}};
+  TraceOptions t;
+  t.threshold = 120;
+  std::vector<Contour> cl, cr;
+  TraceContours(Render(240, 120, left), ImageView<const uint8_t>(), t, cl);
+  TraceContours(Render(240, 120, right), ImageView<const uint8_t>(), t, cr);
+  ContourStereoOptions o;
+  ContourStereoScratch whole_scratch, buckets, dp[2];
+  ContourDisparities whole, split;
+  MatchContours(cl, cr, 120, o, whole_scratch, whole);
+  BucketCrossings(cr, 1, 120, o, buckets);  // either view first
+  BucketCrossings(cl, 0, 120, o, buckets);
+  ResetDisparities(cl, split);
+  const int y = BalancedRowSplit(buckets);
+  EXPECT_GT(y, 20);
+  EXPECT_LT(y, 100);
+  // The halves' DP work (sum of |P| |Q| per row) differs by at most one row's.
+  int64_t work[2] = {0, 0}, largest = 0;
+  for (int r = 0; r < 120; ++r) {
+    const int64_t w = static_cast<int64_t>(buckets.row_start_l[r + 1] - buckets.row_start_l[r]) *
+                      (buckets.row_start_r[r + 1] - buckets.row_start_r[r]);
+    work[r >= y] += w;
+    largest = std::max(largest, w);
+  }
+  EXPECT_LE(std::abs(work[0] - work[1]), largest);
+  split.matched = MatchRows(buckets, y, 120, o, dp[1], split);
+  split.matched += MatchRows(buckets, 0, y, o, dp[0], split);
+  EXPECT_EQ(split.matched, whole.matched);
+  ASSERT_EQ(split.disparity.size(), whole.disparity.size());
+  for (size_t c = 0; c < cl.size(); ++c) {
+    for (int i = 0; i < cl[c].size(); ++i) {
+      const float a = whole.disparity[c][i], b = split.disparity[c][i];
+      EXPECT_TRUE((std::isnan(a) && std::isnan(b)) || a == b) << c << " " << i;
+    }
+  }
+  EXPECT_THROW(MatchRows(buckets, 0, 121, o, dp[0], split), Error);
+  EXPECT_THROW(BucketCrossings(cl, 2, 120, o, buckets), Error);
+  ContourStereoScratch half;
+  BucketCrossings(cl, 0, 120, o, half);
+  EXPECT_THROW(MatchRows(half, 0, 10, o, dp[0], split), Error);  // right view not bucketed
 }
 
 ContourStereoScratch::Entry E(float x, float nx, int bbox = 40) {

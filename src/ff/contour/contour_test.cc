@@ -101,6 +101,121 @@ TEST(Contour, DarkRegionInsideMaskAndHoles) {
   EXPECT_GE(hull.size(), 4u);
 }
 
+// A test image: bright widgets (a tilted rectangle, a disc, a thin strip) with dark blobs on
+// them, one of them a hole reaching the rectangle's border.
+Image<uint8_t> Widgets() {
+  Image<uint8_t> img(200, 150, 12);
+  const Image<uint8_t> disc = Disc(200, 150, 150, 100, 30, 230, 12);
+  for (int y = 0; y < 150; ++y) {
+    for (int x = 0; x < 200; ++x) {
+      const float u = 0.96f * (x - 60) + 0.28f * (y - 60), v = -0.28f * (x - 60) + 0.96f * (y - 60);
+      if (std::abs(u) < 45 && std::abs(v) < 30) img(x, y) = 220;
+      img(x, y) = std::max(img(x, y), disc(x, y));
+      if (y >= 135 && y < 141 && x >= 20 && x < 190) img(x, y) = 200;  // the strip
+      const float d1 = std::hypot(x - 55.f, y - 62.f), d2 = std::hypot(x - 150.f, y - 100.f);
+      if (d1 < 12 || (x > 70 && x < 110 && y > 75 && y < 82) || d2 < 8) img(x, y) = 40;
+    }
+  }
+  return img;
+}
+
+TEST(Contour, SpanMaskIsTheConvexHullMask) {
+  const Image<uint8_t> img = Widgets();
+  TraceOptions o;
+  o.outer_only = true;
+  std::vector<Contour> bright;
+  TraceContours(img, ImageView<const uint8_t>(), o, bright);
+  ASSERT_EQ(bright.size(), 3u);
+  for (const Contour& c : bright) EXPECT_FALSE(c.hole);
+  SpanMask spans;
+  for (int erode : {0, 1, 3, 6}) {
+    Image<uint8_t> expected(img.width(), img.height(), 0), got;
+    spans.Reset(img.width(), img.height());
+    for (const Contour& c : bright) {
+      ConvexHullMask(c, img.width(), img.height(), erode, expected, true);
+      spans.AddConvexHull(c, erode);
+    }
+    spans.Finish();
+    ASSERT_TRUE(spans.finished());
+    spans.Render(got);
+    int inside = 0, differ = 0;
+    for (int y = 0; y < img.height(); ++y) {
+      for (int x = 0; x < img.width(); ++x) {
+        inside += expected(x, y) != 0;
+        differ += expected(x, y) != got(x, y);
+      }
+    }
+    EXPECT_GT(inside, 5000) << erode;
+    EXPECT_EQ(differ, 0) << erode;
+    // Spans are sorted, disjoint and not touching within a row.
+    for (size_t i = 1; i < spans.spans().size(); ++i) {
+      const SpanMask::Span &a = spans.spans()[i - 1], &b = spans.spans()[i];
+      EXPECT_TRUE(a.y < b.y || (a.y == b.y && a.x1 + 1 < b.x0)) << i;
+    }
+  }
+  // The strip (6 rows) eroded by 3 px on each side is empty.
+  spans.Reset(img.width(), img.height());
+  for (const Contour& c : bright) {
+    if (c.bbox_height() < 10) spans.AddConvexHull(c, 3);
+  }
+  spans.Finish();
+  EXPECT_TRUE(spans.empty());
+}
+
+TEST(Contour, TracerWithSpansEqualsTraceWithMaskImage) {
+  const Image<uint8_t> img = Widgets();
+  TraceOptions bright_options;
+  std::vector<Contour> all, bright;
+  TraceContours(img, ImageView<const uint8_t>(), bright_options, all);
+  bright_options.outer_only = true;
+  ContourTracer tracer;
+  tracer.Trace(img, ImageView<const uint8_t>(), bright_options, bright);
+  int holes = 0;
+  for (const Contour& c : all) holes += c.hole;
+  EXPECT_GE(holes, 2);
+  EXPECT_EQ(bright.size() + holes, all.size());
+  SpanMask spans;
+  spans.Reset(img.width(), img.height());
+  for (const Contour& c : bright) spans.AddConvexHull(c, 3);
+  spans.Finish();
+  Image<uint8_t> mask;
+  spans.Render(mask);
+  TraceOptions dark_options;
+  dark_options.invert = true;
+  dark_options.min_points = 12;
+  std::vector<Contour> expected, got;
+  TraceContours(img, mask, dark_options, expected);
+  ASSERT_GE(expected.size(), 3u);
+  // Twice with the same tracer and output (the second reuses the buffers), and after tracing
+  // something else into them.
+  for (int round = 0; round < 3; ++round) {
+    if (round == 2) tracer.Trace(img, ImageView<const uint8_t>(), bright_options, got);
+    tracer.Trace(img, spans, dark_options, got);
+    ASSERT_EQ(got.size(), expected.size()) << round;
+    for (size_t c = 0; c < got.size(); ++c) {
+      EXPECT_EQ(got[c].pixels, expected[c].pixels) << c;
+      EXPECT_EQ(got[c].points, expected[c].points) << c;
+      EXPECT_EQ(got[c].normals, expected[c].normals) << c;
+      EXPECT_EQ(got[c].crossing, expected[c].crossing) << c;
+      EXPECT_EQ(got[c].centroid, expected[c].centroid) << c;
+      EXPECT_EQ(got[c].hole, expected[c].hole) << c;
+      EXPECT_EQ(got[c].bbox_height(), expected[c].bbox_height()) << c;
+    }
+  }
+  // An empty span mask traces nothing; an unfinished one or one of another size is refused.
+  spans.Reset(img.width(), img.height());
+  spans.Finish();
+  tracer.Trace(img, spans, dark_options, got);
+  EXPECT_TRUE(got.empty());
+  spans.AddConvexHull(bright[0], 3);  // not finished again
+  EXPECT_FALSE(spans.finished());
+  EXPECT_THROW(tracer.Trace(img, spans, dark_options, got), Error);
+  spans.Reset(10, 10);
+  spans.Finish();
+  EXPECT_THROW(tracer.Trace(img, spans, dark_options, got), Error);
+  EXPECT_THROW(spans.AddConvexHull(bright[0], 65), Error);
+}
+
 TEST(Contour, RejectsBadInput) {
   std::vector<Contour> out;
   TraceOptions o;

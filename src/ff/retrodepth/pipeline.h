@@ -47,7 +47,9 @@ struct Contour3D {
 struct RetroDepthFrame {
   std::vector<Contour3D> widgets;     // bright contours (outer borders of the widgets)
   std::vector<Contour3D> foreground;  // dark contours inside the widgets' hulls
-  double background_ms = 0, foreground_ms = 0;
+  // Wall clock of the two phases of Process: tracing (both passes, both views, the hull masks)
+  // and stereo (matching, post-processing and lifting, both passes).
+  double trace_ms = 0, stereo_ms = 0;
 };
 
 class RetroDepth {
@@ -63,17 +65,26 @@ class RetroDepth {
   const RetroDepthOptions& options() const { return options_; }
 
  private:
-  // Matches `left` against `right` into `out`; `left`'s contours are moved into `out`.
-  void Pass(std::vector<contour::Contour>& left, const std::vector<contour::Contour>& right,
-            std::vector<Contour3D>& out);
+  // Moves left contour `c` of a pass into `o` with its depths, post-processed and lifted.
+  void LiftContour(std::vector<contour::Contour>& left, const contour::ContourDisparities& d,
+                   int c, Contour3D& o) const;
 
   Intrinsics rectified_;
   double baseline_m_;
   RetroDepthOptions options_;
-  std::vector<contour::Contour> left_, right_;
-  contour::ContourStereoScratch scratch_;
-  contour::ContourDisparities disparities_;
-  Image<uint8_t> mask_left_, mask_right_;
+  // Per view (the views are traced on two threads): the tracer, the bright (widget) contours,
+  // the widgets' shrunk hulls and the dark contours inside them.
+  contour::ContourTracer tracer_[2];
+  std::vector<contour::Contour> bright_[2], dark_[2];
+  contour::SpanMask hulls_[2];
+  // Per pass (0 widgets, 1 foreground): the bucketed crossings and the disparities; per thread
+  // the DP buffers.
+  contour::ContourStereoScratch buckets_[2], dp_[2];
+  contour::ContourDisparities disparities_[2];
+  struct Job {
+    int pass, contour, thread;
+  };
+  std::vector<Job> jobs_;  // post-processing and lifting, one contour each
 };
 
 }  // namespace ff::retrodepth

@@ -3,6 +3,8 @@
 // depth is recovered.
 #include "ff/retrodepth/pipeline.h"
 
+#include <omp.h>
+
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -63,6 +65,67 @@ TEST(RetroDepth, SheetAndBallDepths) {
               0.002);
   Image<uint8_t> wrong(10, 10, 0);
   EXPECT_THROW(retro_depth.Process(wrong, pair.right, frame), Error);
+}
+
+// Equal element by element, NaN equal to NaN.
+bool SameFloats(const std::vector<float>& a, const std::vector<float>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i])))) return false;
+  }
+  return true;
+}
+
+TEST(RetroDepth, OneThreadAndTwoGiveTheSameFrame) {
+  // Process splits the pair over a team of two threads; with one (e.g. called inside another
+  // parallel region) the same steps run in turn and must give the same contours and depths.
+  sim::IrStereoOptions o;
+  o.distortion = Distortion{};
+  o.right_rotation_rad.setZero();
+  o.right_principal_shift.setZero();
+  o.right_fx_scale = 1;
+  const sim::IrStereoRig rig(o);
+  sim::Scene scene;
+  sim::Material retro;
+  retro.retro_reflective = true;
+  scene.AddPlane(Rigid3d(Eigen::Matrix3d::Identity(), Eigen::Vector3d(0.03, 0, 0.55)), 0.3, 0.2,
+                 retro, 10);
+  scene.AddPlane(Rigid3d(Eigen::Matrix3d::Identity(), Eigen::Vector3d(-0.2, 0.1, 0.6)), 0.06,
+                 0.05, retro, 11);
+  sim::Material skin;
+  skin.ir_reflectance = 0.6f;
+  scene.AddSphere(Eigen::Vector3d(0.03, 0, 0.40), 0.03, skin, 20);
+  scene.AddSphere(Eigen::Vector3d(0.1, -0.05, 0.45), 0.015, skin, 21);
+  sim::SceneTracer tracer(scene);
+  sim::IrStereoPair pair;
+  rig.Render(tracer, Rigid3d(), 0, pair);
+  RetroDepth retro_depth(rig.left_intrinsics(), o.baseline_m);
+  RetroDepthFrame two, one;
+  retro_depth.Process(pair.left, pair.right, two);
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  retro_depth.Process(pair.left, pair.right, one);
+  omp_set_num_threads(threads);
+  ASSERT_EQ(two.widgets.size(), 2u);
+  ASSERT_EQ(two.foreground.size(), 2u);
+  for (int pass = 0; pass < 2; ++pass) {
+    const std::vector<Contour3D>& a = pass == 0 ? two.widgets : two.foreground;
+    const std::vector<Contour3D>& b = pass == 0 ? one.widgets : one.foreground;
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t c = 0; c < a.size(); ++c) {
+      EXPECT_GT(a[c].matched, 20);
+      EXPECT_EQ(a[c].matched, b[c].matched);
+      EXPECT_EQ(a[c].contour.pixels, b[c].contour.pixels);
+      EXPECT_TRUE(SameFloats(a[c].depth_m, b[c].depth_m)) << pass << " " << c;
+      EXPECT_TRUE(SameFloats(a[c].raw_depth_m, b[c].raw_depth_m)) << pass << " " << c;
+    }
+  }
+  // Processing again into the same frame (buffers reused) gives the same result.
+  retro_depth.Process(pair.left, pair.right, one);
+  for (size_t c = 0; c < two.foreground.size(); ++c) {
+    EXPECT_EQ(one.foreground[c].contour.points, two.foreground[c].contour.points);
+    EXPECT_TRUE(SameFloats(one.foreground[c].depth_m, two.foreground[c].depth_m)) << c;
+  }
 }
 
 TEST(RetroDepth, RejectsBadOptions) {
