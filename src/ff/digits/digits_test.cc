@@ -325,6 +325,69 @@ TEST(DigitsSteps, RegionEndFollowsAFingerUpFromItsLaserLine) {
   EXPECT_NEAR(tips[0].peak_px.y(), 1.5, 0.6);
 }
 
+TEST(DigitsSteps, BrightRunWidthIsTheRunThroughAColumn) {
+  Image<float> img(20, 3, 0.f);
+  for (int x = 4; x <= 9; ++x) img(x, 1) = 30.f;
+  img(6, 1) = 12.f;  // a dim crease inside the run
+  EXPECT_EQ(BrightRunWidth(img, 8, 1, 5.f, 2), 6);
+  EXPECT_EQ(BrightRunWidth(img, 8, 1, 15.f, 2), 3);   // the crease ends it: columns 7-9
+  EXPECT_EQ(BrightRunWidth(img, 11, 1, 5.f, 2), 6);   // nearest bright pixel within 2
+  EXPECT_EQ(BrightRunWidth(img, 13, 1, 5.f, 2), 0);   // none within 2
+  EXPECT_EQ(BrightRunWidth(img, 8, 5, 5.f, 2), 0);    // outside the image
+}
+
+TEST(DigitsSteps, RegionEndStopsWhereAnotherDigitCoversTheFinger) {
+  // A finger (columns 38-42, rows 23-59, 40 DN) whose end is covered by a wide, brighter digit in
+  // front (rows 4-22, columns 30-60, 70 DN), joined without a gap: the hand mask is one blob.
+  // The walk up from the laser line stops where the finger vanishes (row 23) and reports the
+  // top of the digit in front (row 4) as where its hidden end lies below.
+  const Intrinsics K(70, 70, 39.5, 29.5, 80, 60);
+  Image<float> img(80, 60, 0.f);
+  Image<uint8_t> mask(80, 60, 0);
+  for (int y = 23; y < 60; ++y)
+    for (int x = 38; x <= 42; ++x) img(x, y) = 40.f;
+  for (int y = 4; y <= 22; ++y)
+    for (int x = 30; x <= 60; ++x) img(x, y) = 70.f;
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) mask(x, y) = img(x, y) > 5 ? 255 : 0;
+  Seams seams;
+  seams.rows = 60;
+  seams.x.assign(kNumSeams * 60, -10.f);  // everything in region 4
+  SeamPrior prior;
+  for (int i = 0; i < kNumDigits; ++i) prior.region_digit[i] = i;
+  std::array<LaserPoint, kNumDigits> laser;
+  laser[4].valid = true;
+  laser[4].centroid_px = Eigen::Vector2d(40, 40);
+  FingertipOptions o;
+  o.check_max_score = 100;
+  FingertipScratch scratch;
+  std::vector<Fingertip> tips;
+  DetectFingertips(img, mask, seams, prior, &laser, 1, K, 0.6, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u);
+  EXPECT_TRUE(tips[0].region_end);
+  EXPECT_TRUE(tips[0].occluded);
+  EXPECT_NEAR(tips[0].peak_px.x(), 40.0, 0.6);
+  EXPECT_NEAR(tips[0].peak_px.y(), 22.5, 0.6);        // the upper edge of row 23
+  EXPECT_NEAR(tips[0].hidden_top_px.y(), 3.5, 0.6);   // the top of the digit in front
+  // The test off: the walk runs on over the digit in front, whose top is taken as the end.
+  o.occlusion_width_ratio = 0;
+  DetectFingertips(img, mask, seams, prior, &laser, 1, K, 0.6, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u);
+  EXPECT_FALSE(tips[0].occluded);
+  EXPECT_NEAR(tips[0].peak_px.y(), 3.5, 0.6);
+  // A finger that merely widens (its own knuckle, 7 px: under 1.8 x its 5 px) is not covered.
+  o.occlusion_width_ratio = 1.8;
+  for (int y = 4; y <= 22; ++y)
+    for (int x = 30; x <= 60; ++x) img(x, y) = mask(x, y) = 0;
+  for (int y = 30; y <= 34; ++y) img(37, y) = img(43, y) = 40.f;
+  for (int y = 0; y < 60; ++y)
+    for (int x = 0; x < 80; ++x) mask(x, y) = img(x, y) > 5 ? 255 : 0;
+  DetectFingertips(img, mask, seams, prior, &laser, 1, K, 0.6, o, scratch, tips);
+  ASSERT_EQ(tips.size(), 1u);
+  EXPECT_FALSE(tips[0].occluded);
+  EXPECT_NEAR(tips[0].peak_px.y(), 22.5, 0.6);
+}
+
 TEST(DigitsCalibrationTest, FitPlaneRecoversAPlaneAndRejectsColinearPoints) {
   std::vector<Eigen::Vector3d> pts;
   const Eigen::Vector3d n = Eigen::Vector3d(0.1, -1, 0.3).normalized();
@@ -521,6 +584,41 @@ TEST(DigitsKinematics, IkUsesTheKnuckleEndOfACurledFinger) {
   EXPECT_GT(checked, 3);
 }
 
+TEST(DigitsKinematics, IkPlacesAHiddenEndBetweenWhereItVanishesAndTheDigitInFront) {
+  // The index at MCP 50 / PIP 40 (coupled DIP), its end hidden: the model's laser point and an
+  // interval of 40 px around the top of its end sphere. Without the interval the laser alone is
+  // met by a range of PIP (and the coupling prior pulls toward MCP / PIP = 0.54); with it, IK
+  // returns the pose whose end lies in the interval's middle.
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  Intrinsics pinhole = cal.intrinsics;
+  pinhole.distortion = Distortion();
+  const IkOptions ik;
+  const FingerModel& m = models[sim::kIndex];
+  const double a = 50 * kDeg, b = 40 * kDeg;
+  Eigen::Vector3f lp;
+  ASSERT_TRUE(m.LaserAt(a, b, lp));
+  const Eigen::Vector3d las = lp.cast<double>();
+  auto end_top = [&](double aa, double bb, double abd) {
+    const Eigen::Vector4d e = m.EndAt(aa, bb);
+    const Eigen::Vector3d c = ApplyAbduction(m, e.head<3>(), abd);
+    return pinhole.fy * (c.y() - e.w()) / c.z() + pinhole.cy;
+  };
+  const double v = end_top(a, b, 0);
+  const Eigen::Vector3d hidden(pinhole.cx, v + 20, v - 20);
+  const std::vector<Eigen::Vector3d> none;
+  // At the middle the interval costs nothing more than no fingertip at all; 20 px off it, more.
+  EXPECT_NEAR(IkEnergy(m, pinhole, &las, none, a, b, 0, ik, -1, &hidden), IkEnergy(m, pinhole, &las, none, a, b, 0, ik),
+              1e-9);
+  EXPECT_GT(IkEnergy(m, pinhole, &las, none, a, 80 * kDeg, 0, ik, -1, &hidden),
+            IkEnergy(m, pinhole, &las, none, a, b, 0, ik, -1, &hidden) + 1.0);
+  const DigitAngleEstimate est = SolveIk(m, pinhole, &las, none, nullptr, ik, &hidden);
+  EXPECT_NEAR(est.a / kDeg, 50, 5.0);
+  EXPECT_NEAR(est.b / kDeg, 40, 8.0);
+  EXPECT_LT(std::abs(end_top(est.a, est.b, est.abd) - v), 10.0);
+  EXPECT_FALSE(est.dip_free);
+}
+
 TEST(DigitsKinematics, FkReturnsTheAnglesOfNaturalFlex) {
   // FK on a noise-free render of a naturally flexing finger (MCP = 0.54 PIP, DIP = 0.84 PIP).
   const sim::DigitsSensorOptions o = NoiseFree();
@@ -648,6 +746,15 @@ TEST(DigitsOptionsTest, NonsenseIsRejected) {
   EXPECT_THROW(o.Check(), ff::Error);
   o = DigitsOptions();
   o.laser.fan_bin_rad = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.fingertips.occlusion_width_ratio = 0.9;  // a run never narrower than itself: use 0 for off
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.fingertips.occlusion_run_rel = 1.5;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.ik.hidden_sigma_frac = 0;
   EXPECT_THROW(o.Check(), ff::Error);
   DigitsEvalOptions e;
   EXPECT_THROW(e.Check(), ff::Error);  // no --out

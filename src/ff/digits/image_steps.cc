@@ -46,6 +46,26 @@ void FingertipOptions::Check() const {
   FF_CHECK(min_facing >= 0 && min_facing < 1 && max_score > 0, "fingertips: bad min_facing / max_score");
   FF_CHECK(min_end_width_px >= 1 && check_max_score > 0 && follow_half_width_px >= 1,
            "fingertips: bad min_end_width_px / check_max_score / follow_half_width_px");
+  FF_CHECK(occlusion_width_ratio == 0 || (occlusion_width_ratio > 1 && std::isfinite(occlusion_width_ratio)),
+           "fingertips: occlusion_width_ratio must be 0 (off) or > 1, got ", occlusion_width_ratio);
+  FF_CHECK(occlusion_min_extra_px >= 0 && occlusion_run_rel >= 0 && occlusion_run_rel < 1,
+           "fingertips: need occlusion_min_extra_px >= 0 and 0 <= occlusion_run_rel < 1");
+}
+
+int BrightRunWidth(const Image<float>& image, int x, int y, float threshold, int half_width) {
+  if (y < 0 || y >= image.height() || image.width() == 0) return 0;
+  const float* m = image.row(y);
+  const int w = image.width();
+  int c = -1;
+  for (int d = 0; d <= half_width && c < 0; ++d) {
+    if (x - d >= 0 && x - d < w && m[x - d] > threshold) c = x - d;
+    else if (x + d >= 0 && x + d < w && m[x + d] > threshold) c = x + d;
+  }
+  if (c < 0) return 0;
+  int lo = c, hi = c;
+  while (lo > 0 && m[lo - 1] > threshold) --lo;
+  while (hi + 1 < w && m[hi + 1] > threshold) ++hi;
+  return hi - lo + 1;
 }
 
 void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
@@ -751,9 +771,16 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
           --open;
         }
     }
+    // Per region: its end (column, row in top), and whether it vanished behind another digit
+    // (then the top of that digit, downsampled px).
+    std::array<bool, kNumDigits> found{}, hidden{};
+    std::array<double, kNumDigits> end_xs{};
+    std::array<Eigen::Vector2d, kNumDigits> hidden_tops;
     for (int r = 0; r < kNumDigits; ++r) {
       const int digit = prior.region_digit[r];
       double end_x = 0;
+      bool occluded = false;
+      Eigen::Vector2d hidden_top = Eigen::Vector2d::Zero();
       const LaserPoint* lp = laser != nullptr && digit != sim::kThumb && (*laser)[digit].valid ? &(*laser)[digit] : nullptr;
       if (lp != nullptr) {
         // Follow the finger up from its laser line: per row, the centre of the hand pixels
@@ -762,6 +789,11 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
         int y = std::clamp(static_cast<int>(std::lround(SmallFromFull(lp->centroid_px.y(), factor))), 1, h - 2);
         int last = -1;
         const int W = options.follow_half_width_px;
+        // The bright run through the finger, per row followed: a row whose run is much wider
+        // than the mean so far is where another digit joins (in front of its end). The first
+        // row only sets the brightness reference.
+        double run_sum = 0, centre_sum = 0, vanish_x = 0;
+        int runs = 0, centres = 0, vanish_row = -1;
         for (; y >= 1; --y) {
           const uint8_t* m = mask.row(y);
           const int x0 = std::max(0, static_cast<int>(std::lround(x)) - W);
@@ -773,12 +805,40 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
               sum += xx;
             }
           if (n < options.min_end_width_px) break;
+          if (options.occlusion_width_ratio > 0 && !occluded) {
+            const int xc = std::clamp(static_cast<int>(std::lround(x)), 0, w - 1);
+            if (centres > 0) {
+              const float thr = static_cast<float>(options.occlusion_run_rel * centre_sum / centres);
+              const int run = BrightRunWidth(led_small, xc, y, thr, W);
+              if (runs >= 2) {
+                const double mean = run_sum / runs;
+                if (last >= 0 && run > options.occlusion_width_ratio * mean &&
+                    run >= mean + options.occlusion_min_extra_px) {
+                  // The finger vanishes here; the walk goes on over the digit in front of it,
+                  // to that digit's top (the hidden end lies in between).
+                  occluded = true;
+                  vanish_row = last;
+                  vanish_x = x;
+                }
+              }
+              run_sum += run;
+              ++runs;
+            }
+            centre_sum += led_small(xc, y);
+            ++centres;
+          }
           x = static_cast<double>(sum) / n;
           last = y;
         }
         if (last < 0) continue;
-        top[r] = last;
-        end_x = x;
+        if (occluded) {
+          hidden_top = Eigen::Vector2d(x, last);
+          top[r] = vanish_row;
+          end_x = vanish_x;
+        } else {
+          top[r] = last;
+          end_x = x;
+        }
       } else {
         if (top[r] < 0) continue;
         // The end point: the middle of the region's top row (its upper edge), reported as is;
@@ -786,6 +846,44 @@ void DetectFingertips(const Image<float>& led_small, const Image<uint8_t>& mask,
         int lo = 0, hi = 0;
         if (region_span(top[r], r, lo, hi) == 0) continue;
         end_x = 0.5 * (lo + hi);
+      }
+      found[r] = true;
+      end_xs[r] = end_x;
+      hidden[r] = occluded;
+      hidden_tops[r] = hidden_top;
+    }
+    // A finger that vanished into a digit whose own end is where the walk over it ended ran
+    // into a neighbouring finger beside it, not behind the digit in front of its end: its end is
+    // that walk's end, as without the test.
+    for (int r = 0; r < kNumDigits; ++r) {
+      if (!found[r] || !hidden[r]) continue;
+      for (int q = 0; q < kNumDigits; ++q)
+        if (q != r && found[q] && !hidden[q] && std::abs(end_xs[q] - hidden_tops[r].x()) <= 2.0 &&
+            std::abs(top[q] - hidden_tops[r].y()) <= 2.0) {
+          hidden[r] = false;
+          end_xs[r] = hidden_tops[r].x();
+          top[r] = static_cast<int>(hidden_tops[r].y());
+          break;
+        }
+    }
+    for (int r = 0; r < kNumDigits; ++r) {
+      if (!found[r]) continue;
+      const double end_x = end_xs[r];
+      if (hidden[r]) {
+        // No fingertip to check there: the end is hidden behind the digit that joins.
+        const int cx = std::clamp(static_cast<int>(std::lround(end_x)), 0, w - 1);
+        depth_rows(cx, cx + 1, top[r], top[r] + 1);
+        Fingertip t;
+        t.valid = true;
+        t.region_end = true;
+        t.occluded = true;
+        t.hidden_top_px = Eigen::Vector2d(FullFromSmall(hidden_tops[r].x(), factor),
+                                          FullFromSmall(hidden_tops[r].y(), factor) - 0.5 * factor);
+        t.peak_px = Eigen::Vector2d(FullFromSmall(end_x, factor), FullFromSmall(top[r], factor) - 0.5 * factor);
+        t.depth_m = sc.depth(cx, top[r]);
+        t.region_digit = prior.region_digit[r];
+        out.push_back(t);
+        continue;
       }
       // The template check is taken a little below the end, inside the fingertip.
       const int cx = static_cast<int>(std::lround(end_x));

@@ -181,6 +181,17 @@ struct FingertipOptions {
   double check_max_score = 2.5;      // region end rejected when its template score is above this
                                      // (loose: on these renders true ends score 0.25-1.6, the
                                      // thumb crossing a region's top 1.5-1.9)
+  // Following a finger up stops where the run of bright pixels through it widens abruptly:
+  // another digit joins it there (the thumb in front of a pinching index's tip). The run counts
+  // the pixels of the row, contiguous with the followed centre, brighter than occlusion_run_rel x
+  // the mean brightness at the centres followed so far (the hand mask alone joins the two across
+  // the dim crease between them well below the hidden end). A row whose run is wider than
+  // occlusion_width_ratio x the mean run of the rows followed so far, and at least
+  // occlusion_min_extra_px wider, ends the finger; its end is then hidden above that row
+  // (Fingertip::occluded: IK takes it as a bound, not as the end). 0 = never.
+  double occlusion_width_ratio = 1.8;
+  int occlusion_min_extra_px = 4;
+  double occlusion_run_rel = 0.5;
   void Check() const;
 };
 
@@ -190,6 +201,13 @@ struct Fingertip {
   bool valid = false;
   int region_digit = -1;  // the digit of the seam region it lies in
   bool region_end = false;  // found as a region end (tied to region_digit)
+  // A region end where the finger disappears behind another digit (the walk up the mask ran
+  // into it, FingertipOptions::occlusion_width_ratio): the finger's true end lies higher in the
+  // image, hidden; peak_px is the last row of the finger alone (its lowest possible end) and
+  // hidden_top_px the top of the digit in front (followed on up the hand mask): the end lies in
+  // between.
+  bool occluded = false;
+  Eigen::Vector2d hidden_top_px = Eigen::Vector2d::Zero();
   // Distorted image, full resolution: the template peak, or for a region end the upper edge of
   // the fingertip's silhouette (the end point, not the centre).
   Eigen::Vector2d peak_px = Eigen::Vector2d::Zero();
@@ -209,6 +227,10 @@ struct FingertipScratch {
   std::vector<std::vector<Eigen::Vector3f>> templates;
   double templates_f = 0;
 };
+
+/// The run of pixels brighter than `threshold` in row y through column x (or, when x is not,
+/// through the nearest such pixel within `half_width`): its width in pixels, 0 when none.
+int BrightRunWidth(const Image<float>& image, int x, int y, float threshold, int half_width);
 
 /// 6. Fingertips from the downsampled LED image: region ends (one per finger region whose end
 /// passes the template check), or with options.region_ends = false template peaks (best first,

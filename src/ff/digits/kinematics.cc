@@ -138,6 +138,7 @@ void IkOptions::Check() const {
   FF_CHECK(lambda_dip_prior >= 0 && std::isfinite(lambda_dip_prior), "ik: lambda_dip_prior must be >= 0");
   FF_CHECK(end_depth_min > 0 && end_depth_max > end_depth_min, "ik: need 0 < end_depth_min < end_depth_max");
   FF_CHECK(lambda_curl >= 0 && std::isfinite(lambda_curl), "ik: lambda_curl must be >= 0");
+  FF_CHECK(hidden_sigma_frac > 0 && std::isfinite(hidden_sigma_frac), "ik: hidden_sigma_frac must be > 0");
 }
 
 std::array<double, 4> DigitAngles(int finger, double a, double b, double abd) {
@@ -417,7 +418,7 @@ double DigitFitCost(const FingerModel& m, const Eigen::Vector3d& p) {
 
 double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
                 const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& o,
-                double dip) {
+                double dip, const Eigen::Vector3d* hidden_end) {
   double e = 0;
   const bool free_dip = dip >= 0 && m.finger != sim::kThumb;
   // The abduction rotation, once per call (it applies to the fingertip, the end sphere and the
@@ -436,8 +437,9 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
     // fingertip, or the PIP knuckle of a curled finger; thumb: its fingertip).
     Eigen::Vector2d top = Eigen::Vector2d::Zero();
     double end_dist = 0;  // 0: no region end among the candidates (or behind the camera)
-    for (const Eigen::Vector3d& t : tips) {
-      if (t.z() >= 0) continue;
+    const bool any_end =
+        hidden_end != nullptr || std::any_of(tips.begin(), tips.end(), [](const Eigen::Vector3d& t) { return t.z() < 0; });
+    if (any_end) {
       Eigen::Vector4d sphere;
       if (o.end_at_knuckle && m.finger != sim::kThumb && !m.end.empty()) {
         sphere = free_dip ? m.EndAtDip(a, b, dip) : m.EndAt(a, b);
@@ -450,7 +452,15 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
         top = Eigen::Vector2d(K.fx * c.x() / c.z() + K.cx, K.fy * (c.y() - sphere.w()) / c.z() + K.cy);
         end_dist = c.norm();
       }
-      break;
+    }
+    if (hidden_end != nullptr) {
+      // The end hidden behind another digit, somewhere between where the digit vanishes and
+      // the top of the one in front.
+      const double mid = 0.5 * (hidden_end->y() + hidden_end->z());
+      const double sigma = std::max(o.sigma_led_px, o.hidden_sigma_frac * std::abs(hidden_end->y() - hidden_end->z()));
+      const double cap = (o.led_outlier_px * o.led_outlier_px) / (o.sigma_led_px * o.sigma_led_px);
+      const double d = end_dist > 0 ? (top.y() - mid) / sigma : std::numeric_limits<double>::infinity();
+      e += o.lambda_led * std::min(d * d, cap);
     }
     if (tip.z() > 1e-3) {
       const Eigen::Vector2d px(K.fx * tip.x() / tip.z() + K.cx, K.fy * tip.y() / tip.z() + K.cy);
@@ -503,16 +513,16 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
 
 DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
                            const std::vector<Eigen::Vector3d>& tips, const DigitAngleEstimate* previous,
-                           const IkOptions& o) {
+                           const IkOptions& o, const Eigen::Vector3d* hidden_end) {
   const bool thumb = m.finger == sim::kThumb;
   DigitAngleEstimate fk = SolveFk(m, laser_obs);
-  if (tips.empty() && !fk.valid) {
+  if (tips.empty() && hidden_end == nullptr && !fk.valid) {
     fk.energy = 0;
     return fk;  // nothing observed
   }
   const double abd0 = thumb ? 0.0 : fk.abd;
   auto energy = [&](double a, double b, double abd) {
-    return IkEnergy(m, K, laser_obs, tips, a, b, abd, o);
+    return IkEnergy(m, K, laser_obs, tips, a, b, abd, o, -1, hidden_end);
   };
   // Coarse grid (the thesis' brute force, at a coarser step) at the FK abduction.
   double best_a = 0, best_b = thumb ? kThumbFkAbductionRad : 0, best_abd = abd0;
@@ -571,7 +581,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
     const double e_led_cap = o.lambda_led * (o.led_outlier_px * o.led_outlier_px) / (o.sigma_led_px * o.sigma_led_px);
     IkOptions no_led = o;
     no_led.lambda_led = 0;
-    const double e_rest = IkEnergy(m, K, laser_obs, tips, out.a, out.b, out.abd, no_led);
+    const double e_rest = IkEnergy(m, K, laser_obs, tips, out.a, out.b, out.abd, no_led, -1, hidden_end);
     // ... and only when that fingertip is the silhouette's end (a curled finger's end is its PIP
     // knuckle, which says nothing about DIP).
     const bool end_is_tip = m.end.empty() || !o.end_at_knuckle ||
@@ -581,7 +591,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
       const sim::JointLimits& limits = sim::DefaultJointLimits();
       const double dip_min = limits[m.finger][3][0], dip_max = limits[m.finger][3][1];
       double a = out.a, b = out.b, abd = out.abd, dip = std::clamp(kDipPerPip * out.b, dip_min, dip_max);
-      double e = IkEnergy(m, K, laser_obs, tips, a, b, abd, o, dip);
+      double e = IkEnergy(m, K, laser_obs, tips, a, b, abd, o, dip, hidden_end);
       double step = 0.5 * o.coarse_step_rad;
       // Pattern search over (a, b, abd, dip), with the diagonals of the valleys the fingertip
       // and the laser leave: b against dip (the tip's image point) and a against b.
@@ -595,7 +605,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
           const double nb = std::clamp(b + d[1] * step, m.b_min, m.b_max);
           const double nabd = std::clamp(abd + d[2] * step, -o.max_abd_rad, o.max_abd_rad);
           const double ndip = std::clamp(dip + d[3] * step, dip_min, dip_max);
-          const double ne = IkEnergy(m, K, laser_obs, tips, na, nb, nabd, o, ndip);
+          const double ne = IkEnergy(m, K, laser_obs, tips, na, nb, nabd, o, ndip, hidden_end);
           if (ne < e) {
             a = na;
             b = nb;

@@ -160,6 +160,9 @@ struct IkOptions {
   // of a curled finger); false: always with its fingertip sphere (the knuckle end of a curled
   // finger then reads as a far less curled finger, or goes unexplained).
   bool end_at_knuckle = true;
+  // An end hidden behind another digit (SolveIk's hidden_end): E_led's sigma there is this
+  // fraction of the interval it lies in (at least sigma_led_px).
+  double hidden_sigma_frac = 0.25;
   void Check() const;
 };
 
@@ -173,15 +176,20 @@ struct IkOptions {
 /// the fingertip of a straight finger, the PIP knuckle of a curled one); the LED depth
 /// at a grazing silhouette reads 10-60 % too far, so its check is a one-sided band
 /// (IkOptions::end_depth_min .. end_depth_max).
+/// `hidden_end` (may be null; undistorted pixels, (u, v_vanish, v_top)): the digit's silhouette
+/// ends behind another digit (Fingertip::occluded): it vanishes at row v_vanish and the digit in
+/// front reaches up to v_top, so its end lies between. E_led then compares the top of the
+/// model's end sphere with the middle of that interval, sigma IkOptions::hidden_sigma_frac of its
+/// length (at least sigma_led_px; truncated like E_led): uniform over the interval, to second order.
 DigitAngleEstimate SolveIk(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
                            const std::vector<Eigen::Vector3d>& tips, const DigitAngleEstimate* previous,
-                           const IkOptions& options);
+                           const IkOptions& options, const Eigen::Vector3d* hidden_end = nullptr);
 
 /// Energy of Eq. 7.5 at (a, b, abd) with DIP = 0.84 b, or (dip >= 0, fingers) with that DIP;
 /// exposed for tests.
 double IkEnergy(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
                 const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& options,
-                double dip = -1);
+                double dip = -1, const Eigen::Vector3d* hidden_end = nullptr);
 
 /// How far a 3D point (camera frame) lies from what the digit can reach with the laser: for
 /// fingers the distance to the principal plane, for the thumb to the nearest tabulated laser

@@ -149,9 +149,20 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
                    tip_scratch_, r.tips);
   r.tips_undistorted.clear();
   for (auto& c : digit_tips_) c.clear();
+  std::array<bool, kNumDigits> has_bound{};
+  std::array<Eigen::Vector3d, kNumDigits> bound;
   for (const Fingertip& t : r.tips) {
     const Eigen::Vector2d u = UndistortPixel(K, t.peak_px);
     r.tips_undistorted.emplace_back(u.x(), u.y(), t.depth_m);
+    if (t.occluded) {
+      // The finger vanishes behind another digit there: its end is hidden above (IK's
+      // hidden_end), this is not its end.
+      if (t.region_digit >= 0 && t.region_digit < kNumDigits) {
+        has_bound[t.region_digit] = true;
+        bound[t.region_digit] = Eigen::Vector3d(u.x(), u.y(), UndistortPixel(K, t.hidden_top_px).y());
+      }
+      continue;
+    }
     // A region end is its region's digit's fingertip (marked by a negative LED depth: it is
     // checked one-sidedly, the silhouette is seen at grazing angles); a template peak may be
     // anyone's.
@@ -165,7 +176,8 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
     r.fk[d] = SolveFk(models_[d], las);
     const bool warm = options_.warm_start && have_previous_;
     const DigitAngleEstimate prev = r.ik[d];
-    r.ik[d] = SolveIk(models_[d], pinhole_, las, digit_tips_[d], warm ? &prev : nullptr, options_.ik);
+    r.ik[d] = SolveIk(models_[d], pinhole_, las, digit_tips_[d], warm ? &prev : nullptr, options_.ik,
+                      has_bound[d] ? &bound[d] : nullptr);
   }
   have_previous_ = true;
   // 8. Pose, skeleton, gestures.
