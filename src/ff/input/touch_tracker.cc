@@ -33,7 +33,8 @@ const std::vector<TouchPoint>& TouchTracker::Update(const std::vector<TouchCandi
                                                     double timestamp) {
   events_.clear();
   // 1. Greedy association, closest pairs first.
-  std::vector<std::tuple<float, int, int>> pairs;
+  std::vector<std::tuple<float, int, int>>& pairs = pairs_;  // members: no allocation per frame
+  pairs.clear();
   const float gate2 = options_.match_distance_m * options_.match_distance_m;
   for (int t = 0; t < static_cast<int>(tracks_.size()); ++t)
     for (int c = 0; c < static_cast<int>(candidates.size()); ++c) {
@@ -50,7 +51,8 @@ const std::vector<TouchPoint>& TouchTracker::Update(const std::vector<TouchCandi
   }
   // 2. Update matched tracks, age unmatched ones.
   const float a = options_.smoothing;
-  std::vector<Track> kept;
+  std::vector<Track>& kept = kept_;
+  kept.clear();
   kept.reserve(tracks_.size() + candidates.size());
   for (std::size_t t = 0; t < tracks_.size(); ++t) {
     Track& tr = tracks_[t];

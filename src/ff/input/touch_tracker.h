@@ -8,6 +8,7 @@
 // its last position. Ids count up from 1 and are never reused.
 #pragma once
 
+#include <tuple>
 #include <vector>
 
 #include <Eigen/Core>
@@ -60,6 +61,8 @@ class TouchTracker {
   std::vector<TouchPoint> events_;
   std::vector<int> match_;  // per track: candidate index or -1
   std::vector<char> used_;
+  std::vector<std::tuple<float, int, int>> pairs_;  // Update()'s scratch
+  std::vector<Track> kept_;
   int next_id_ = 1;
 };
 

@@ -124,8 +124,9 @@ nlohmann::json RunInteractJob(const InteractJobOptions& options) {
   int64_t processed = 0, tracked = 0, touch_downs = 0, segmenting_frames = 0;
   Mean fg_px, ms_total, ms_seg, ms_fg, ms_touch, ms_objects, ms_core;
   nlohmann::json segmented = nlohmann::json::array();
+  InteractionResult r;  // reused: its vectors keep their storage
   while ((max == 0 || processed < max) && source->Next(frame)) {
-    const InteractionResult r = pipeline.process(frame);
+    pipeline.process(frame, r);
     ++processed;
     const bool ok = r.background.tracking.state == fusion::TrackingState::kTracked;
     tracked += ok;

@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "ff/core/depth_processing.h"
 #include "ff/core/error.h"
 #include "ff/fusion/integrate.h"
 #include "ff/fusion/marching_cubes.h"
@@ -166,6 +167,34 @@ struct SinglePoint {
     z(u, v) = p.z();
   }
 };
+
+// At a fingertip's silhouette a 2x2 block holds the finger and the surface behind it. The
+// tracking pyramid's halving averages them (points in the gap, which read as a touch); the
+// touch map's keeps the nearer surface.
+TEST(Touch, HalvingKeepsTheNearerSurface) {
+  Image<float> src(6, 2, 0.0f);
+  // Block 0: finger at 0.80 m over a surface 14 mm behind it.
+  src(0, 0) = 0.800f;
+  src(1, 0) = 0.814f;
+  src(0, 1) = 0.814f;
+  src(1, 1) = 0.802f;
+  // Block 1: one surface with noise, and a hole.
+  src(2, 0) = 0.900f;
+  src(3, 0) = 0.902f;
+  src(2, 1) = 0.0f;
+  src(3, 1) = 0.904f;
+  // Block 2: no valid sample.
+  Image<float> nearest, blended;
+  HalveDepthNearestSurface(src, 0.005f, nearest);
+  DownsampleDepth(src, blended, 0.09f);
+  ASSERT_EQ(nearest.width(), 3);
+  ASSERT_EQ(nearest.height(), 1);
+  EXPECT_NEAR(nearest(0, 0), 0.801f, 1e-6f);
+  EXPECT_NEAR(blended(0, 0), 0.8075f, 1e-6f);  // half way into the gap
+  EXPECT_NEAR(nearest(1, 0), 0.902f, 1e-6f);
+  EXPECT_EQ(nearest(2, 0), 0.0f);
+  EXPECT_THROW(HalveDepthNearestSurface(src, 0.0f, nearest), Error);
+}
 
 TEST(Touch, GapToACurvedSurfaceIsMeasuredToItsNearestPoint) {
   const Intrinsics k(500, 500, 39.5, 29.5, 80, 60);
@@ -548,7 +577,9 @@ TEST(InteractionPipeline, HandIsSegmentedAndItsTouchFound) {
   ASSERT_GT(segmented_frames, 10);
   EXPECT_GT(iou_sum / segmented_frames, 0.85);
   ASSERT_GT(touch_frames_gt, 10);
-  EXPECT_GT(touched_frames, 0.8 * touch_frames_gt);
+  // Every touching frame reports the touch once the tracker has confirmed it (which takes
+  // frames_to_confirm frames of contact).
+  EXPECT_GE(touched_frames, touch_frames_gt - (io.touch.tracker.frames_to_confirm - 1));
 }
 
 }  // namespace

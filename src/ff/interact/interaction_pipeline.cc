@@ -1,5 +1,6 @@
 #include "ff/interact/interaction_pipeline.h"
 
+#include "ff/core/depth_processing.h"
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
 #include "ff/core/timing.h"
@@ -52,6 +53,7 @@ void TouchOptions::Check() const {
   FF_CHECK(tip_radius_m > 0 && max_tip_area_m2 > 0, "touch.tip_radius_m and max_tip_area_m2 must be positive");
   FF_CHECK(min_tip_offset >= 0 && min_tip_offset <= 1, "touch.min_tip_offset in [0, 1]");
   FF_CHECK(max_depth_jump_m > 0, "touch.max_depth_jump_m must be positive");
+  FF_CHECK(halving_max_diff_m > 0, "touch.halving_max_diff_m must be positive");
   tracker.Check();
 }
 
@@ -86,8 +88,21 @@ InteractionPipeline::InteractionPipeline(const fusion::FusionOptions& fusion,
 }
 
 InteractionResult InteractionPipeline::process(const Frame& frame) {
-  const auto t0 = Clock::now();
   InteractionResult result;
+  process(frame, result);
+  return result;
+}
+
+void InteractionPipeline::process(const Frame& frame, InteractionResult& result) {
+  const auto t0 = Clock::now();
+  // Start from a fresh result, keeping the vectors' storage.
+  result.background = fusion::FrameResult();
+  result.segmenting = false;
+  result.foreground_pixels = 0;
+  result.touches.clear();
+  result.candidates.clear();
+  result.segmented.clear();
+  result.times = InteractionTimes();
   fusion::FrameResult& core = result.background;
   core.frame_index = frame.index;
   core.timestamp = frame.timestamp;
@@ -107,7 +122,7 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
     if (!(pyramid_.max_depth_m > 0)) {
       core.tracking.reason = "no valid depth to start from";
       core.times.total_ms = Ms(t0, Clock::now());
-      return result;
+      return;
     }
     core.tracking.state = fusion::TrackingState::kTracked;
     core.tracking.inlier_ratio = 1.0;
@@ -180,8 +195,22 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
   const auto t5 = Clock::now();
   core.times.raycast_ms = Ms(t4, t5);
 
-  // 5. The foreground: live vertices in the world, and its own volume.
-  const VertexMap& live = pyramid_.vertices[base];
+  // 5. The foreground: live vertices in the world, and its own volume. Touch measures them on
+  // the raw depth halved to the base level without blending across edges (TouchOptions::
+  // nearest_surface_halving); the mask stays the tracking level's.
+  const VertexMap* live_ptr = &pyramid_.vertices[base];
+  if (options_.touch.nearest_surface_halving && base > 0) {
+    ImageView<const float> level = pyramid_.raw;
+    for (int l = 1; l <= base; ++l) {
+      Image<float>& halved = touch_depth_[l % 2];
+      HalveDepthNearestSurface(level, options_.touch.halving_max_diff_m, halved);
+      level = halved;
+    }
+    touch_vertices_.resize(level.width(), level.height());
+    ComputeVertexMap(level, pyramid_.intrinsics[base], touch_vertices_);
+    live_ptr = &touch_vertices_;
+  }
+  const VertexMap& live = *live_ptr;
   fg_world_.resize(live.width(), live.height());
   const Rigid3f wc = world_from_cam_.cast<float>();
   for (int y = 0; y < live.height(); ++y)
@@ -237,7 +266,6 @@ InteractionResult InteractionPipeline::process(const Frame& frame) {
   const auto t8 = Clock::now();
   result.times.objects_ms = Ms(t7, t8);
   core.times.total_ms = Ms(t0, t8);
-  return result;
 }
 
 }  // namespace ff::interact

@@ -53,6 +53,8 @@ class InteractionPipeline {
   InteractionPipeline(const fusion::FusionOptions& fusion, const InteractionOptions& options);
 
   InteractionResult process(const Frame& frame);
+  /// The same into `result`, whose vectors keep their storage from frame to frame.
+  void process(const Frame& frame, InteractionResult& result);
 
   const fusion::FusionOptions& fusion_options() const { return fusion_; }
   const InteractionOptions& options() const { return options_; }
@@ -81,7 +83,8 @@ class InteractionPipeline {
   fusion::DepthConverter converter_, fg_converter_;
   fusion::DepthPyramid pyramid_, fg_pyramid_;
   fusion::ModelMaps model_;
-  Image<float> hint_, gap_, bg_depth_, fg_depth_, fg_z_;
+  Image<float> hint_, gap_, bg_depth_, fg_depth_, fg_z_, touch_depth_[2];
+  VertexMap touch_vertices_;
   Image<uint8_t> track_mask_, dilate_scratch_;
   TouchMap touch_map_;
   TouchScratch touch_scratch_;

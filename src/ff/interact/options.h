@@ -50,8 +50,10 @@ struct ForegroundOptions {
 /// Listing 5: the touch map and fingertip candidates.
 struct TouchOptions {
   // Listing 5's threshold: foreground points whose height above the background surface behind
-  // them (along its normal) is under this form the touch map's patches.
-  float contact_distance_m = 0.012f;
+  // them (along its normal) is under this form the touch map's patches. The foreground holds no
+  // point within the segmentation's grow gap (8 mm) of the surface, so a touching finger's
+  // lowest foreground points sit 8-12 mm up.
+  float contact_distance_m = 0.015f;
   // The gap is measured to the nearest background vertex within this many pixels (and its
   // tangent plane), not to the one on the same ray: on a curved or oblique surface the point
   // seen through a fingertip lies far from the point it touches (0 = the same ray). 4 px at
@@ -71,17 +73,19 @@ struct TouchOptions {
   // nearest_fallback): without it a teapot's side seen steeply is a hole in the background, and
   // a finger touching it cannot be found.
   bool fill_steep_background = true;
-  // A patch touches when its `touch_percentile` distance is under `touch_distance_m`: the rim
-  // of a fingertip on a surface meets it, one hovering 1 cm above stays about 8 mm clear.
-  float touch_distance_m = 0.0095f;
+  // A patch touches when its `touch_percentile` distance is under `touch_distance_m`: a touching
+  // fingertip's patch reads 6-12 mm (median 9.5 on the built-in set); a fingertip hovering
+  // 10 mm or more up forms no patch at all once the points are not blended across its edge
+  // (nearest_surface_halving).
+  float touch_distance_m = 0.012f;
   float touch_percentile = 0.2f;
   // Depth cameras put "flying pixels" between a silhouette and the surface behind it; a
   // foreground pixel enters the touch map only when at least `min_consistent_neighbours` of its
   // 4 neighbours are foreground within `neighbour_depth_m` of its depth (isolated flyers fail).
   int min_consistent_neighbours = 2;
   float neighbour_depth_m = 0.006f;
-  int min_contact_px = 10;         // contact patches smaller than this are noise (a fingertip
-                                   // on a surface at 0.8 m gives 10-25 px at 320x240)
+  int min_contact_px = 6;          // contact patches smaller than this are noise (a fingertip
+                                   // on a surface at 0.8 m gives 6-20 px at 320x240)
   // Fingertips are the narrow ends of the foreground: the foreground within `tip_radius_m` (3D)
   // of a contact patch must cover less than `max_tip_area_m2` (projected; the last 3 cm of a
   // finger are ~16 mm x 30 mm = 5 cm^2, the rim of a palm or forearm on a surface ~14 cm^2 and
@@ -93,6 +97,14 @@ struct TouchOptions {
   float max_tip_area_m2 = 9e-4f;
   float min_tip_offset = 0.15f;
   float max_depth_jump_m = 0.02f;  // connectivity of the contact map's components
+  // The live foreground points are measured on the raw depth halved to the ICP base level
+  // keeping the nearest surface of each 2x2 block (samples within `halving_max_diff_m` of its
+  // nearest one averaged), not on the tracking pyramid's level: that one averages samples up to
+  // 9 cm apart and then bilateral-filters with a 3 cm range kernel, so at a fingertip hovering
+  // 12 mm over a surface it makes points half way between both, which read 5-6 mm and pass for
+  // a touch. false = the tracking level's (filtered) vertices, as before.
+  bool nearest_surface_halving = true;
+  float halving_max_diff_m = 0.005f;
   bool use_live_foreground = true; // contact test on the live foreground vertices (true) or on
                                    // the foreground volume's raycast (Listing 5 as printed)
   // Five frames (167 ms) before a touch goes down: the depth camera's edge effects make a

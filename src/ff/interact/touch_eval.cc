@@ -221,8 +221,9 @@ SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& opti
   const auto t0 = std::chrono::steady_clock::now();
   int n = 0;
   const int total = static_cast<int>(source.size());
+  InteractionResult r;  // reused: its vectors keep their storage
   while (source.Next(frame)) {
-    const InteractionResult r = pipeline.process(frame);
+    pipeline.process(frame, r);
     const sim::SimGroundTruth& gt = source.ground_truth();
     ++n;
     Progress(options.progress, seq.name, n, total);
