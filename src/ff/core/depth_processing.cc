@@ -107,7 +107,13 @@ void BilateralFilterDepth(ImageView<const float> src, ImageView<float> dst,
   });
 }
 
-void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_diff_m) {
+namespace {
+
+// Each output pixel averages the valid samples of its 2x2 block within max_diff_m of the
+// block's reference sample, reference(v) (0 where the block has none valid).
+template <typename Reference>
+void HalveDepth(ImageView<const float> src, Image<float>& dst, float max_diff_m,
+                Reference reference) {
   const int w = src.width() / 2, h = src.height() / 2;
   dst.resize(w, h);
   ParallelFor(0, h, [&](int y) {
@@ -116,12 +122,7 @@ void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_di
     float* out = dst.row(y);
     for (int x = 0; x < w; ++x) {
       const float v[4] = {r0[2 * x], r0[2 * x + 1], r1[2 * x], r1[2 * x + 1]};
-      float ref = 0;
-      for (float d : v)
-        if (d > 0) {
-          ref = d;
-          break;
-        }
+      const float ref = reference(v);
       float sum = 0;
       int n = 0;
       for (float d : v)
@@ -131,6 +132,26 @@ void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_di
         }
       out[x] = n > 0 ? sum / n : 0.0f;
     }
+  });
+}
+
+}  // namespace
+
+void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_diff_m) {
+  HalveDepth(src, dst, max_diff_m, [](const float* v) {
+    for (int k = 0; k < 4; ++k)
+      if (v[k] > 0) return v[k];  // the block's first valid sample
+    return 0.0f;
+  });
+}
+
+void HalveDepthNearestSurface(ImageView<const float> src, float max_diff_m, Image<float>& dst) {
+  FF_CHECK(max_diff_m > 0, "HalveDepthNearestSurface: max_diff_m must be positive");
+  HalveDepth(src, dst, max_diff_m, [](const float* v) {
+    float nearest = 0;
+    for (int k = 0; k < 4; ++k)
+      if (v[k] > 0 && (nearest == 0 || v[k] < nearest)) nearest = v[k];
+    return nearest;
   });
 }
 

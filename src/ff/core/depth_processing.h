@@ -33,6 +33,13 @@ void BilateralFilterDepth(ImageView<const float> src, ImageView<float> dst,
 /// `dst` is resized to (w / 2, h / 2).
 void DownsampleDepth(ImageView<const float> src, Image<float>& dst, float max_diff_m);
 
+/// Halves a depth map keeping each 2x2 block's nearest surface: the mean of the block's valid
+/// samples within `max_diff_m` of its nearest one (0 where none is valid). At a silhouette the
+/// result holds the nearer surface's depth, never a blend of it and what lies behind (which
+/// DownsampleDepth with a wide threshold makes: points in the gap between a fingertip and the
+/// surface under it). Throws ff::Error unless max_diff_m > 0.
+void HalveDepthNearestSurface(ImageView<const float> src, float max_diff_m, Image<float>& dst);
+
 /// Camera-frame vertex map from a depth map (same size as `depth`, z = 0 where invalid).
 void ComputeVertexMap(ImageView<const float> depth, const Intrinsics& intrinsics,
                       ImageView<Eigen::Vector3f> vertices);

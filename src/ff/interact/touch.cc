@@ -50,31 +50,6 @@ bool TsdfAndGradient(const fusion::TsdfVolume& volume, const Eigen::Vector3f& p,
 
 }  // namespace
 
-void HalveDepthNearestSurface(ImageView<const float> src, float max_diff_m, Image<float>& dst) {
-  FF_CHECK(max_diff_m > 0, "HalveDepthNearestSurface: max_diff_m must be positive");
-  const int w = src.width() / 2, h = src.height() / 2;
-  dst.resize(w, h);
-  ParallelFor(0, h, [&](int y) {
-    const float* r0 = src.row(2 * y);
-    const float* r1 = src.row(2 * y + 1);
-    float* out = dst.row(y);
-    for (int x = 0; x < w; ++x) {
-      const float v[4] = {r0[2 * x], r0[2 * x + 1], r1[2 * x], r1[2 * x + 1]};
-      float nearest = std::numeric_limits<float>::max();
-      for (float d : v)
-        if (d > 0 && d < nearest) nearest = d;
-      float sum = 0;
-      int n = 0;
-      for (float d : v)
-        if (d > 0 && d - nearest <= max_diff_m) {
-          sum += d;
-          ++n;
-        }
-      out[x] = n > 0 ? sum / n : 0.0f;
-    }
-  });
-}
-
 bool VolumeSurfaceDistance(const fusion::TsdfVolume& volume, const Eigen::Vector3f& p,
                            float& signed_distance_m, Eigen::Vector3f& normal) {
   // Newton steps to the zero crossing along the gradient: far from the surface the band's

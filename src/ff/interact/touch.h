@@ -91,13 +91,6 @@ void ComputeTouchMap(ImageView<const Eigen::Vector3f> foreground_world,
                      const TouchOptions& options, TouchMap& map,
                      const fusion::TsdfVolume* volume = nullptr);
 
-/// Halves a depth map keeping each 2x2 block's nearest surface: the mean of the block's valid
-/// samples within `max_diff_m` of its nearest one (0 where none is valid). At a silhouette the
-/// result holds the nearer surface's depth, never a blend of it and what lies behind (which a
-/// plain average within a wide threshold makes: points in the gap between a fingertip and the
-/// surface under it).
-void HalveDepthNearestSurface(ImageView<const float> src, float max_diff_m, Image<float>& dst);
-
 /// The distance from `p` (world) to the zero crossing of `volume`'s TSDF (positive in front of
 /// the surface) and the surface normal there: Newton steps along the trilinear TSDF's gradient
 /// to the crossing, then the gap to its tangent plane (a projective TSDF seen obliquely reads
