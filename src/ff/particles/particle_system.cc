@@ -317,6 +317,32 @@ struct PackTable {
 constexpr PackTable kPack;
 #endif
 
+#ifdef __AVX2__
+// The lanes of slots j..j+7 (< e) within the cut-off (squared distance under vc) of (vx, vy, vz),
+// as a bit mask; the tail's masked loads read nothing past e.
+inline uint32_t InCut8(const float* SX, const float* SY, const float* SZ, uint32_t j, uint32_t e,
+                       __m256 vx, __m256 vy, __m256 vz, __m256 vc, __m256i lane) {
+  const uint32_t left = e - j;
+  __m256 x, y, z;
+  uint32_t valid = 0xffu;
+  if (left >= 8) {
+    x = _mm256_loadu_ps(SX + j);
+    y = _mm256_loadu_ps(SY + j);
+    z = _mm256_loadu_ps(SZ + j);
+  } else {
+    const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(left)), lane);
+    x = _mm256_maskload_ps(SX + j, m);
+    y = _mm256_maskload_ps(SY + j, m);
+    z = _mm256_maskload_ps(SZ + j, m);
+    valid = (1u << left) - 1;
+  }
+  const __m256 dx = _mm256_sub_ps(x, vx), dy = _mm256_sub_ps(y, vy), dz = _mm256_sub_ps(z, vz);
+  // (dx dx + dy dy) + dz dz with the contractions the scalar form compiles to.
+  const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+  return static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
+}
+#endif
+
 // Appends to out, from `count` on and in slot order, every slot j in [b, e) of the set (SX, SY,
 // SZ) with |p_j - p|^2 < cut2, j != self and !(skip && skip[j]); writes are clamped to
 // position `limit` (past it the slots are only counted), and out must have room for limit + 8
@@ -329,24 +355,7 @@ inline void FilterRun(const float* SX, const float* SY, const float* SZ, uint32_
   const __m256 vc = _mm256_set1_ps(cut2);
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   for (uint32_t j = b; j < e; j += 8) {
-    const uint32_t left = e - j;
-    __m256 x, y, z;
-    uint32_t valid = 0xffu;
-    if (left >= 8) {
-      x = _mm256_loadu_ps(SX + j);
-      y = _mm256_loadu_ps(SY + j);
-      z = _mm256_loadu_ps(SZ + j);
-    } else {  // the tail: masked loads read nothing past e
-      const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(left)), lane);
-      x = _mm256_maskload_ps(SX + j, m);
-      y = _mm256_maskload_ps(SY + j, m);
-      z = _mm256_maskload_ps(SZ + j, m);
-      valid = (1u << left) - 1;
-    }
-    const __m256 dx = _mm256_sub_ps(x, vx), dy = _mm256_sub_ps(y, vy), dz = _mm256_sub_ps(z, vz);
-    // (dx dx + dy dy) + dz dz with the contractions the scalar form compiles to.
-    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
-    uint32_t keep = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
+    uint32_t keep = InCut8(SX, SY, SZ, j, e, vx, vy, vz, vc, lane);
     if (self - j < 8) keep &= ~(1u << (self - j));
     if (skip)
       for (uint32_t t = keep; t != 0; t &= t - 1) {
@@ -384,23 +393,7 @@ inline void FilterRunSplit(const float* SX, const float* SY, const float* SZ, ui
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256i vself = _mm256_set1_epi32(static_cast<int>(self));
   for (uint32_t j = b; j < e; j += 8) {
-    const uint32_t left = e - j;
-    __m256 x, y, z;
-    uint32_t valid = 0xffu;
-    if (left >= 8) {
-      x = _mm256_loadu_ps(SX + j);
-      y = _mm256_loadu_ps(SY + j);
-      z = _mm256_loadu_ps(SZ + j);
-    } else {  // the tail: masked loads read nothing past e
-      const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(left)), lane);
-      x = _mm256_maskload_ps(SX + j, m);
-      y = _mm256_maskload_ps(SY + j, m);
-      z = _mm256_maskload_ps(SZ + j, m);
-      valid = (1u << left) - 1;
-    }
-    const __m256 dx = _mm256_sub_ps(x, vx), dy = _mm256_sub_ps(y, vy), dz = _mm256_sub_ps(z, vz);
-    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
-    uint32_t keep = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
+    uint32_t keep = InCut8(SX, SY, SZ, j, e, vx, vy, vz, vc, lane);
     if (skip)
       for (uint32_t t = keep; t != 0; t &= t - 1) {
         const int l = __builtin_ctz(t);
