@@ -71,6 +71,24 @@ inline uint32_t UpdateVoxel(const ColumnParams& c, const float* dep, int k, uint
 // `vox` is the column's first voxel and consecutive runs are `brick_stride` apart. `blocks` is
 // the column's row of occupancy blocks (one byte per brick along k): every block that receives
 // a near-surface voxel is marked.
+#if defined(__AVX2__) && defined(__FMA__)
+// Listing 3's running average on eight packed voxels (int16 tsdf, uint16 weight) with new
+// truncated values `tsdf`: the AVX2 twin of UpdateVoxel's arithmetic.
+inline __m256i RunningAverage8(__m256i old, __m256 tsdf, __m256i maxw) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256i ow = _mm256_srli_epi32(old, 16);
+  const __m256 ot = _mm256_mul_ps(
+      _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(old, 16), 16)),
+      _mm256_set1_ps(1.0f / kTsdfScale));
+  const __m256i nw = _mm256_min_epi32(_mm256_add_epi32(ow, _mm256_set1_epi32(1)), maxw);
+  const __m256 owf = _mm256_cvtepi32_ps(ow);
+  const __m256 nt = _mm256_div_ps(_mm256_fmadd_ps(ot, owf, tsdf), _mm256_add_ps(owf, one));
+  const __m256i ti = _mm256_cvtps_epi32(_mm256_mul_ps(nt, _mm256_set1_ps(kTsdfScale)));  // nearest even
+  return _mm256_or_si256(_mm256_and_si256(ti, _mm256_set1_epi32(0xffff)),
+                         _mm256_slli_epi32(nw, 16));
+}
+#endif
+
 void IntegrateColumn(const ColumnParams& c, const float* dep, uint32_t* vox,
                      std::ptrdiff_t brick_stride, int k0, int k1, uint8_t* blocks) {
 #if defined(__AVX2__) && defined(__FMA__)
@@ -84,9 +102,7 @@ void IntegrateColumn(const ColumnParams& c, const float* dep, uint32_t* vox,
   const __m256 one = _mm256_set1_ps(1.0f), zero = _mm256_setzero_ps();
   const __m256 mu = _mm256_set1_ps(c.mu), neg_mu = _mm256_set1_ps(-c.mu);
   const __m256 inv_mu = _mm256_set1_ps(c.inv_mu);
-  const __m256 scale = _mm256_set1_ps(kTsdfScale), inv_scale = _mm256_set1_ps(1.0f / kTsdfScale);
-  const __m256i one_i = _mm256_set1_epi32(1), maxw = _mm256_set1_epi32(c.max_weight);
-  const __m256i low16 = _mm256_set1_epi32(0xffff);
+  const __m256i maxw = _mm256_set1_epi32(c.max_weight);
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   for (int kb = k0 & ~7; kb <= k1; kb += 8) {
     // Lanes outside [k0, k1] (first and last run) keep their voxel.
@@ -117,15 +133,7 @@ void IntegrateColumn(const ColumnParams& c, const float* dep, uint32_t* vox,
     if (update_bits == 0) continue;
     const __m256 tsdf = _mm256_min_ps(one, _mm256_mul_ps(sdf, inv_mu));
     const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
-    const __m256i ow = _mm256_srli_epi32(old, 16);
-    const __m256 ot = _mm256_mul_ps(
-        _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(old, 16), 16)), inv_scale);
-    const __m256i nw = _mm256_min_epi32(_mm256_add_epi32(ow, one_i), maxw);
-    const __m256 owf = _mm256_cvtepi32_ps(ow);
-    const __m256 nt = _mm256_div_ps(_mm256_fmadd_ps(ot, owf, tsdf), _mm256_add_ps(owf, one));
-    const __m256i ti = _mm256_cvtps_epi32(_mm256_mul_ps(nt, scale));  // round to nearest even
-    const __m256i packed =
-        _mm256_or_si256(_mm256_and_si256(ti, low16), _mm256_slli_epi32(nw, 16));
+    const __m256i packed = RunningAverage8(old, tsdf, maxw);
     const __m256i out = _mm256_blendv_epi8(old, packed, _mm256_castps_si256(update));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), out);
     const int near_bits = _mm256_movemask_ps(_mm256_and_ps(update, _mm256_cmp_ps(sdf, mu, _CMP_LT_OQ)));
@@ -258,20 +266,11 @@ enum class BrickCase { kUntouched, kFree, kMixed };
 // (saturated free space: weight at the cap, tsdf 1).
 void IntegrateFreeBrick(uint32_t* brick, int max_weight) {
   const __m256 one = _mm256_set1_ps(1.0f);
-  const __m256 scale = _mm256_set1_ps(kTsdfScale), inv_scale = _mm256_set1_ps(1.0f / kTsdfScale);
-  const __m256i one_i = _mm256_set1_epi32(1), maxw = _mm256_set1_epi32(max_weight);
-  const __m256i low16 = _mm256_set1_epi32(0xffff);
+  const __m256i maxw = _mm256_set1_epi32(max_weight);
   for (int r = 0; r < TsdfVolume::kBrickVoxels; r += 8) {
     uint32_t* run = brick + r;
     const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
-    const __m256i ow = _mm256_srli_epi32(old, 16);
-    const __m256 ot = _mm256_mul_ps(
-        _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(old, 16), 16)), inv_scale);
-    const __m256i nw = _mm256_min_epi32(_mm256_add_epi32(ow, one_i), maxw);
-    const __m256 owf = _mm256_cvtepi32_ps(ow);
-    const __m256 nt = _mm256_div_ps(_mm256_fmadd_ps(ot, owf, one), _mm256_add_ps(owf, one));
-    const __m256i ti = _mm256_cvtps_epi32(_mm256_mul_ps(nt, scale));
-    const __m256i packed = _mm256_or_si256(_mm256_and_si256(ti, low16), _mm256_slli_epi32(nw, 16));
+    const __m256i packed = RunningAverage8(old, one, maxw);
     if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
   }
