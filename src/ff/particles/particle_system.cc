@@ -112,12 +112,17 @@ inline Eigen::Vector3f PairAccel(float px, float py, float pz, float vx, float v
 // fast particles are handled without lists while they are at most 1 / kFastFraction of all.
 constexpr float kFastSubsteps = 4;
 constexpr int kFastFraction = 32;
+// Particles that moved half the skin between rebuilds join them while the fast ones are at
+// most 1 / kMoverFraction of all (MoveFarToFastPath).
+constexpr int kMoverFraction = 16;
 
 // The contact sums of one particle over parts of its list, 8 entries at a time (AVX2; a scalar
 // loop without). Template flags: kVelocity (the set has velocities; otherwise its particles
 // are at rest: static, or dynamic and asleep), kScatter (the pair's reaction goes into
-// react[j]: the dynamic pairs j > i, which j does not evaluate), kAsleepOnly (only entries
-// whose packed w is set: neighbours j < i asleep, which do not evaluate the pair themselves).
+// react[j]: the dynamic pairs j > i, which j does not evaluate; entries whose packed w is
+// negative, fast particles that FastPass handles, are left out), kAsleepOnly (only entries
+// whose packed w is positive: neighbours j < i asleep, which do not evaluate the pair
+// themselves).
 struct ContactSums {
 #ifdef __AVX2__
   __m256 px, py, pz, vx, vy, vz, diameter, diameter2, tiny, one, spring, normal, shear;
@@ -211,9 +216,10 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
                                                _mm256_cmp_ps(d2, s.tiny, _CMP_GT_OQ)),
                                  valid);
     if (kScatter || kAsleepOnly) {
-      const __m256 sleeping = _mm256_and_ps(valid, _mm256_cmp_ps(W, _mm256_setzero_ps(), _CMP_NEQ_OQ));
+      const __m256 sleeping = _mm256_and_ps(valid, _mm256_cmp_ps(W, _mm256_setzero_ps(), _CMP_GT_OQ));
       asleep |= _mm256_movemask_ps(sleeping) != 0;
       if (kAsleepOnly) touch = _mm256_and_ps(touch, sleeping);
+      if (kScatter) touch = _mm256_and_ps(touch, _mm256_cmp_ps(W, _mm256_setzero_ps(), _CMP_GE_OQ));
     }
     const int mask = _mm256_movemask_ps(touch);
     if (mask == 0) continue;  // no lane touches: every term would be an exact zero
@@ -273,8 +279,9 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
   for (uint32_t q = q0; q < q1; ++q) {
     const std::size_t j = nb[q];
     const float* pj = P + 4 * j;
-    if (kScatter || kAsleepOnly) asleep |= pj[3] != 0;
-    if (kAsleepOnly && pj[3] == 0) continue;
+    if (kScatter || kAsleepOnly) asleep |= pj[3] > 0;
+    if (kAsleepOnly && !(pj[3] > 0)) continue;
+    if (kScatter && pj[3] < 0) continue;  // fast: FastPass evaluates the pair
     const float wx = kVelocity ? V[4 * j] : 0.0f, wy = kVelocity ? V[4 * j + 1] : 0.0f,
                 wz = kVelocity ? V[4 * j + 2] : 0.0f;
     const Eigen::Vector3f a =
@@ -489,6 +496,7 @@ void ParticleSystem::FixedSet::Pack() {
 
 ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(options) {
   options_.Check();
+  skin_ = options_.neighbour_skin_m;
   grid_ = GridGeometry::Make(options_.bounds_min_m, options_.bounds_max_m,
                              2 * options_.radius_m + options_.neighbour_skin_m);
   const std::size_t n = static_cast<std::size_t>(options_.max_dynamic);
@@ -524,6 +532,7 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
     split_.assign(nv, 0.0f);
   }
   fast_list_.reserve(n);
+  movers_.reserve(n);
   fast_cells_.resize(n);
   for (auto* a : {&eax_, &eay_, &eaz_}) a->resize(n);
   fast_table_.Reset(grid_);
@@ -730,7 +739,10 @@ void ParticleSystem::Rebin() {
 }
 
 uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
-  const float cut = 2 * options_.radius_m + options_.neighbour_skin_m, cut2 = cut * cut;
+  // The dynamic and foreground parts with the lists' present skin; the static part (cached
+  // across rebuilds) always with the full one.
+  const float cut = 2 * options_.radius_m + skin_, cut2 = cut * cut;
+  const float static_cut = 2 * options_.radius_m + options_.neighbour_skin_m;
   const std::size_t cap = static_cast<std::size_t>(list_cap_);
   const uint32_t cap32 = static_cast<uint32_t>(list_cap_);
   const float px = x0_[i], py = y0_[i], pz = z0_[i];
@@ -742,13 +754,13 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   // Every slot of set (SX, SY, SZ) within the cut-off, from the runs around the cell (looked
   // up once per cell); past the capacity only counted.
   auto add = [&](const CellTable& table, NeighbourRuns& runs, uint32_t& runs_cell, const float* SX,
-                 const float* SY, const float* SZ, const uint8_t* skip, uint32_t self) {
+                 const float* SY, const float* SZ, const uint8_t* skip, uint32_t self, float c2) {
     if (runs_cell != cell) {
       runs.Gather(table, ci, cj, ck);
       runs_cell = cell;
     }
     for (int r = 0; r < runs.count; ++r)
-      FilterRun(SX, SY, SZ, runs.begin[r], runs.end[r], px, py, pz, cut2, self, skip, out, count,
+      FilterRun(SX, SY, SZ, runs.begin[r], runs.end[r], px, py, pz, c2, self, skip, out, count,
                 cap32);
   };
   // Dynamic neighbours at their build positions (x0_: the table bins those), so a list built
@@ -773,17 +785,17 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   }
   const uint32_t nd = count;
   if (static_.size() > 0) {
-    // The static neighbours cached within half the skin of here hold every static particle
-    // within 2r + skin / 2 of this build position: all that can come within 2r of the
-    // particle before the next rebuild (it moves less than half the skin until then). Extra
-    // entries cost only a distance test. Otherwise query the grid and cache the result.
+    // The static neighbours cached within skin - skin_ / 2 of here (half the skin while the
+    // lists have the full one) hold every static particle within 2r + skin_ / 2 of this build
+    // position: all that can come within 2r of the particle before the next rebuild (it moves
+    // less than skin_ / 2 until then). Extra entries cost only a distance test. Otherwise
+    // query the grid (with the full skin) and cache the result.
     const std::size_t row = srow_[i];
     uint32_t* cached = scache_.data() + row * cap;
     StaticCacheHead& head = scache_head_[i];
     const float ex = px - head.x, ey = py - head.y, ez = pz - head.z;
-    const float half_skin = 0.5f * options_.neighbour_skin_m;
-    if (head.gen == static_gen_ && scache_cap_ == list_cap_ &&
-        ex * ex + ey * ey + ez * ez < half_skin * half_skin) {
+    const float reuse = options_.neighbour_skin_m - 0.5f * skin_;
+    if (head.gen == static_gen_ && scache_cap_ == list_cap_ && ex * ex + ey * ey + ez * ez < reuse * reuse) {
       const uint32_t m = head.n;
       // The explicit sub-step reads them from the cache row (the list keeps their room); the
       // soft solver keeps per-entry state and needs them in the list.
@@ -792,7 +804,7 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
       count += m;
     } else {
       add(static_.table, scratch.fixed, scratch.static_cell, static_.x.data(), static_.y.data(),
-          static_.z.data(), nullptr, UINT32_MAX);
+          static_.z.data(), nullptr, UINT32_MAX, static_cut * static_cut);
       if (count <= cap && scache_cap_ == list_cap_) {
         std::copy(out + nd, out + count, cached);
         head.n = count - nd;
@@ -806,7 +818,7 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   const uint32_t ns = count - nd;
   if (fg_.size() > 0 && fg_.Near(px, py, pz, cut))
     add(fg_.table, scratch.fg, scratch.fg_cell, fg_.x.data(), fg_.y.data(), fg_.z.data(), nullptr,
-        UINT32_MAX);
+        UINT32_MAX, cut2);
   list_dyn_[i] = nd;
   list_static_[i] = ns;
   list_fg_[i] = count - nd - ns;
@@ -829,16 +841,17 @@ void ParticleSystem::BuildLists() {
   std::copy_n(x_.begin(), n_, x0_.begin());
   std::copy_n(y_.begin(), n_, y0_.begin());
   std::copy_n(z_.begin(), n_, z0_.begin());
-  const float cut = 2 * options_.radius_m + options_.neighbour_skin_m, cut2 = cut * cut;
+  list_age_ = 0;
+  const float cut = 2 * options_.radius_m + skin_, cut2 = cut * cut;
   // Fast particles (they would cross half the skin within kFastSubsteps sub-steps) get no
   // list: FastPass queries the grid for them afresh, so they do not force rebuilds. Only while
   // they are few; in a general rush (a drop) everyone gets a list.
   const float h = options_.dt_s / options_.substeps;
-  const float v_fast = 0.5f * options_.neighbour_skin_m / (kFastSubsteps * h);
+  const float v_fast = 0.5f * skin_ / (kFastSubsteps * h);
   fast_list_.clear();
   for (int i = 0; i < n_; ++i) {
     const float v2 = vx_[i] * vx_[i] + vy_[i] * vy_[i] + vz_[i] * vz_[i];
-    fast_[i] = !soft && options_.neighbour_skin_m > 0 && still_[i] < sleep_substeps_ &&
+    fast_[i] = !soft && skin_ > 0 && still_[i] < sleep_substeps_ &&
                v2 > v_fast * v_fast;
     if (fast_[i]) fast_list_.push_back(static_cast<uint32_t>(i));
   }
@@ -916,7 +929,7 @@ ParticleSystem::StepConstants ParticleSystem::Constants() const {
   k.sleep_speed2 = options_.sleep_speed_mps * options_.sleep_speed_mps;
   k.sleep_n = sleep_substeps_;
   k.any_asleep = k.sleep_on && maybe_asleep_;
-  const float half_skin = 0.5f * options_.neighbour_skin_m;
+  const float half_skin = 0.5f * skin_;
   k.half_skin2 = half_skin * half_skin;
   k.g = options_.gravity_mps2;
   k.lo = options_.bounds_min_m;
@@ -946,6 +959,9 @@ void ParticleSystem::FastPass(float h, bool& woke) {
   for (int k = 0; k < m; ++k) {
     const uint32_t f = fast_list_[k];
     const float px = x_[f], py = y_[f], pz = z_[f], vx = vx_[f], vy = vy_[f], vz = vz_[f];
+    // As in the listed sub-step, only a particle faster than the sleep speed wakes the
+    // sleeping ones it touches (one put on this path for having moved half the skin may be slow).
+    const bool waker = !sleep_on || vx * vx + vy * vy + vz * vz >= sleep2;
     Eigen::Vector3f a = Eigen::Vector3f::Zero();
     // Slow dynamic particles: binned at the last rebuild and within half the skin of it, so
     // the 27 cells (a diameter plus the skin wide) around the current position hold every one
@@ -959,8 +975,10 @@ void ParticleSystem::FastPass(float h, bool& woke) {
         if (aj.isZero(0)) continue;
         a += aj;
         if (still_[j] >= sleep_n) {
-          wake_[j] = 1;
-          woke = true;
+          if (waker) {
+            wake_[j] = 1;
+            woke = true;
+          }
         } else {
           eax_[j] -= aj.x();
           eay_[j] -= aj.y();
@@ -1013,6 +1031,10 @@ void ParticleSystem::FastPass(float h, bool& woke) {
 
 void ParticleSystem::Step() {
   const float h = options_.dt_s / options_.substeps;
+  if (skin_ != options_.neighbour_skin_m) {  // each Step() starts with the full skin
+    skin_ = options_.neighbour_skin_m;
+    rebuild_ = true;
+  }
   for (int s = 0; s < options_.substeps; ++s) {
     if (options_.solver == ContactSolver::kSoft)
       SoftSubStep(h);
@@ -1069,7 +1091,33 @@ void ParticleSystem::SubStep(float h) {
   std::swap(vz_, tvz_);
   std::swap(still_, tstill_);
   maybe_asleep_ = slept.load();
-  EndSubStep(woke.load(), moved_far.load());
+  // A few particles that moved half the skin go on the fast path instead of a rebuild of all.
+  const bool rebuild = moved_far.load() && !MoveFarToFastPath();
+  // Lists that lasted a single sub-step (everyone moving, as in a drop): for the rest of this
+  // Step() lists without a skin, rebuilt every sub-step, which are half as long.
+  ++list_age_;
+  if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
+  EndSubStep(woke.load(), rebuild);
+}
+
+bool ParticleSystem::MoveFarToFastPath() {
+  if (skin_ <= 0) return false;
+  const float half_skin = 0.5f * skin_, half_skin2 = half_skin * half_skin;
+  const std::size_t limit = static_cast<std::size_t>(n_ / kMoverFraction);
+  std::size_t count = fast_list_.size();
+  movers_.clear();
+  for (int i = 0; i < n_; ++i) {
+    if (fast_[i]) continue;
+    const float dx = x_[i] - x0_[i], dy = y_[i] - y0_[i], dz = z_[i] - z0_[i];
+    if (dx * dx + dy * dy + dz * dz < half_skin2) continue;
+    if (++count > limit) return false;
+    movers_.push_back(static_cast<uint32_t>(i));
+  }
+  for (const uint32_t i : movers_) {
+    fast_[i] = 1;
+    fast_list_.push_back(i);
+  }
+  return true;
 }
 
 void ParticleSystem::ContactPass(const StepConstants& k) {
@@ -1079,9 +1127,11 @@ void ParticleSystem::ContactPass(const StepConstants& k) {
   const bool any_fast = !fast_list_.empty();
   const uint32_t* STILL = still_.data();
   const uint8_t* FAST = fast_.data();
-  // The state interleaved (w: asleep), so that a neighbour is one aligned load.
+  // The state interleaved (w: 1 asleep, -1 fast, else 0), so that a neighbour is one aligned
+  // load.
   ParallelFor(0, n_, [&](int i) {
-    p4_[i] = Float4{x_[i], y_[i], z_[i], STILL[i] >= sleep_n ? 1.0f : 0.0f};
+    p4_[i] = Float4{x_[i], y_[i], z_[i],
+                    any_fast && FAST[i] ? -1.0f : STILL[i] >= sleep_n ? 1.0f : 0.0f};
     v4_[i] = Float4{vx_[i], vy_[i], vz_[i], 0.0f};
   });
   // Parts of about equal work (list entries of the awake particles): each part's reactions

@@ -17,16 +17,21 @@
 //        shear    shear * (v - (v . n) n)       (tangential drag: friction-like)
 //      and the same with each wall of the bounds as the other body;
 //   2. symplectic Euler: v += (gravity + a) h, |v| clamped to max_speed_mps, p += v h;
-//   3. when some particle has moved more than half the skin since the lists were built (or a
-//      set changed): re-bin the dynamic set (cell ids, radix sort, reorder its arrays into
-//      cell order) and rebuild the lists from the 27 grid cells around each particle.
+//   3. when more particles have moved half the skin since the lists were built than the fast
+//      path takes (below), or a set changed: re-bin the dynamic set (cell ids, radix sort,
+//      reorder its arrays into cell order) and rebuild the lists from the 27 grid cells
+//      around each particle. Lists that lasted a single sub-step (everyone moving) are
+//      followed, for the rest of that Step(), by lists without a skin (only the pairs in
+//      contact at the sub-step's start: all its forces use), rebuilt every sub-step.
 // Neighbour lists (Verlet lists): every neighbour within 2r + neighbour_skin_m of a dynamic
 // particle, in all three sets, so the lists stay complete until some particle has moved half
 // the skin; at rest they are reused for many frames and the grid is not touched.
 // Fast particles: at a rebuild, the few particles (at most 1/32 of them) fast enough to cross
 // half the skin within 4 sub-steps get no list; each sub-step they query the grid themselves
 // (serially) and hand the reactions to the slow particles they touch, so a handful of
-// particles falling off an edge does not force a rebuild every sub-step.
+// particles falling off an edge does not force a rebuild every sub-step. Particles that move
+// half the skin between rebuilds join them (while the fast ones stay at most 1/16 of all)
+// instead of forcing a rebuild; the other lists' entries of them are masked.
 // Sleeping (as in Bullet / PhysX): a particle slower than sleep_speed_mps for sleep_time_s
 // stops (v = 0) and is skipped; it still acts as a neighbour at rest. It wakes when an awake
 // particle that has it in its list (or a fast one touching it) moves faster than
@@ -97,7 +102,7 @@ struct ParticleOptions {
   // sphere within a sub-step; max_speed < sqrt(spring) * radius: none pushes through a contact.
   float max_speed_mps = 0.9f;
   // Neighbour-list skin, metres: lists hold every neighbour within 2r + skin and are rebuilt
-  // when some particle has moved skin / 2. Larger: fewer rebuilds while particles move, but
+  // when more particles have moved skin / 2 than the fast path takes (1/16 of all). Larger: fewer rebuilds while particles move, but
   // longer lists to scan every sub-step. 0 rebuilds every sub-step. At most 2r (the grid cell
   // is 2r + skin).
   float neighbour_skin_m = 0.005f;
@@ -185,7 +190,8 @@ class ParticleSystem {
   bool asleep(int n) const { return still_[n] >= sleep_substeps_; }
   /// Neighbour-list rebuilds (re-binning the dynamic set) since construction.
   int64_t neighbour_rebuilds() const { return rebuilds_; }
-  /// Particles handled without a list at the last rebuild (fast and few: see BuildLists).
+  /// Particles handled without a list now: fast at the last rebuild (and few: see BuildLists),
+  /// or moved half the skin since (MoveFarToFastPath).
   int num_fast() const { return static_cast<int>(fast_list_.size()); }
   std::vector<Eigen::Vector3f> Positions() const;
   std::vector<Eigen::Vector3f> Velocities() const;
@@ -305,6 +311,11 @@ class ParticleSystem {
   void EndSubStep(bool woke, bool moved_far);
   // The fast particles' sub-step: their contacts from the grid, reactions into ea*_.
   void FastPass(float h, bool& woke);
+  // After an explicit sub-step in which some particle moved half the skin from its build
+  // position: puts every such particle on the fast path (no list: FastPass queries the grid
+  // for it; the other lists' entries of it are masked) while the fast particles stay at most
+  // 1/16 of all, and says whether it did (otherwise the lists are rebuilt).
+  bool MoveFarToFastPath();
 
   ParticleOptions options_;
   GridGeometry grid_;
@@ -324,7 +335,7 @@ class ParticleSystem {
   // Fast particles (no lists; see BuildLists): flags per slot, their slots, their grid at
   // the current positions, and the reactions they put on slow particles (accelerations).
   std::vector<uint8_t> fast_;
-  std::vector<uint32_t> fast_list_, fast_cells_;
+  std::vector<uint32_t> fast_list_, fast_cells_, movers_;
   CellTable fast_table_;
   std::vector<float> eax_, eay_, eaz_;
   std::vector<uint32_t> id_, tid_, cells_;
@@ -396,6 +407,11 @@ class ParticleSystem {
   uint32_t static_gen_ = 1;
   int scache_cap_ = 0;
   bool rebuild_ = true;  // a set changed: re-bin and rebuild before the next sub-step
+  // The skin of the present lists: the options' one, or 0 for the rest of a Step() (explicit
+  // solver) once lists with it lasted a single sub-step; list_age_ counts the sub-steps since
+  // the last build.
+  float skin_ = 0;
+  int list_age_ = 0;
   // Whether a particle may be asleep: set when one ended the last sub-step asleep (the
   // sub-steps then look for sleeping neighbours to wake; while none sleeps, they skip that).
   bool maybe_asleep_ = true;

@@ -357,6 +357,53 @@ TEST(Particles, NeighbourListsAndFastParticlesMatchFreshGridQueries) {
   EXPECT_LT(worst, 1e-4f);
 }
 
+// Particles too slow for the fast path at a rebuild that then move half the skin go on it
+// (MoveFarToFastPath) instead of forcing a rebuild of every list, although the resting
+// lattice's lists still hold them (those entries are masked): four sliders at 0.1 m/s, listed
+// by the lattice's edge at the first build, run into it. The motion is the same as with a
+// fresh grid query every sub-step, with a handful of rebuilds instead of one per sub-step.
+TEST(Particles, ParticlesThatMoveHalfTheSkinGoOnTheFastPath) {
+  ParticleOptions fresh;
+  fresh.bounds_min_m = Vector3f(-0.35f, -0.3f, 0.0f);
+  fresh.bounds_max_m = Vector3f(0.35f, 0.3f, 0.3f);
+  fresh.sleep_speed_mps = 0;
+  ParticleOptions listed = fresh;
+  fresh.neighbour_skin_m = 0;
+  std::vector<Vector3f> p, v;
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) {
+      p.emplace_back(-0.2f + i * 0.021f, -0.2f + j * 0.021f, 0.0101f);
+      v.push_back(Vector3f::Zero());
+    }
+  const float edge = -0.2f + 19 * 0.021f;
+  for (int k = 0; k < 4; ++k) {  // 23 mm from an edge particle: within the cut-off, not touching
+    p.emplace_back(edge + 0.023f, -0.2f + (4 * k + 2) * 0.021f, 0.0101f);
+    v.emplace_back(-0.1f, 0.0f, 0.0f);  // under the 0.15 m/s that makes a particle fast
+  }
+  ParticleSystem a(fresh), b(listed);
+  a.AddDynamic(p, v);
+  b.AddDynamic(p, v);
+  const int64_t built = b.neighbour_rebuilds();
+  int fast_seen = 0;
+  for (int s = 0; s < 15; ++s) {
+    a.Step();
+    b.Step();
+    fast_seen = std::max(fast_seen, b.num_fast());
+  }
+  EXPECT_GE(fast_seen, 4) << "the sliders did not go on the fast path";
+  EXPECT_LT(b.neighbour_rebuilds() - built, 15) << "rebuilds instead of the fast path";
+  std::vector<Vector3f> pa(a.num_dynamic()), pb(b.num_dynamic());
+  for (int n = 0; n < a.num_dynamic(); ++n) pa[a.ids()[n]] = a.position(n);
+  for (int n = 0; n < b.num_dynamic(); ++n) pb[b.ids()[n]] = b.position(n);
+  float worst = 0, pushed = 0;
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    worst = std::max(worst, (pa[i] - pb[i]).norm());
+    if (i < 400) pushed = std::max(pushed, std::abs(pa[i].x() - (-0.2f + (i / 20) * 0.021f)));
+  }
+  EXPECT_GT(pushed, 0.001f) << "the sliders did not reach the lattice";
+  EXPECT_LT(worst, 1e-4f);
+}
+
 // Particles sliding over a static plane: their static neighbours are cached between rebuilds
 // (re-queried only once a particle has moved half the skin from where they were cached), and
 // the motion is the same as with a fresh grid query every sub-step.
