@@ -31,6 +31,37 @@ ContourTracer::~ContourTracer() = default;
 ContourTracer::ContourTracer(ContourTracer&&) noexcept = default;
 ContourTracer& ContourTracer::operator=(ContourTracer&&) noexcept = default;
 
+float EdgeByArea(ImageView<const uint8_t> image, int x, int y, int step, bool invert,
+                 int max_walk, float min_contrast) {
+  const int w = image.width();
+  if (y < 0 || y >= image.height() || x < 0 || x >= w || x + step < 0 || x + step >= w) {
+    return NAN;
+  }
+  // Signed so that the region's side is high: g(v) = v (bright region) or -v (dark region).
+  const int sign = invert ? -1 : 1;
+  auto g = [&](int xi) { return sign * static_cast<int>(image(xi, y)); };
+  int in = x;  // innermost pixel: walk into the region while the level keeps rising
+  for (int k = 0; k < max_walk; ++k) {
+    const int next = in - step;
+    if (next < 0 || next >= w || g(next) <= g(in)) break;
+    in = next;
+  }
+  int out = x + step;  // outermost pixel: walk out while the level keeps falling
+  for (int k = 0; k < max_walk; ++k) {
+    const int next = out + step;
+    if (next < 0 || next >= w || g(next) >= g(out)) break;
+    out = next;
+  }
+  const float a = static_cast<float>(g(in)), b = static_cast<float>(g(out));
+  if (!(a - b >= min_contrast)) return NAN;
+  float sum = 0;
+  for (int xi = in;; xi += step) {
+    sum += std::clamp((g(xi) - b) / (a - b), 0.f, 1.f);
+    if (xi == out) break;
+  }
+  return static_cast<float>(in) + step * (sum - 0.5f);
+}
+
 namespace {
 
 // Traces `bin` (the region of `image` inside `roi`, nonzero = region) and fills `out` with the
@@ -102,6 +133,10 @@ void TraceBinary(ImageView<const uint8_t> image, const cv::Mat& bin, const cv::R
         const float g0 = image(x, y), g1 = image(xn, y);
         const float offset = g0 != g1 ? std::clamp((g0 - level) / (g0 - g1), 0.f, 1.f) : 0.5f;
         xs = static_cast<float>(x) + sx * offset;
+        if (options.area_subpixel) {
+          const float area = EdgeByArea(image, x, y, sx, options.invert);
+          if (std::isfinite(area)) xs = area;
+        }
       }
       contour.points[i] = Eigen::Vector2f(xs, static_cast<float>(y));
       sum += contour.points[i];

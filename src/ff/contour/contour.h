@@ -40,9 +40,24 @@ struct TraceOptions {
   int min_points = 24;         // drop contours shorter than this (noise specks), points
   int normal_half_window = 3;  // tangent from the points this many steps before and after
   bool subpixel = true;        // refine crossings to the threshold crossing of the grey level
+  // Refine crossings to the edge's area position instead (EdgeByArea): independent of the
+  // brightness on either side, so a fixed threshold does not shift the edge differently in two
+  // views that see a widget at different brightness (a depth bias at 1 m: 0.1 px ~ 2.4 mm).
+  bool area_subpixel = false;
   bool outer_only = false;     // leave out the borders of holes (only the regions' outer borders)
   void Check() const;
 };
+
+/// Sub-pixel x of the edge between region pixel (x, y) and its outside neighbour (x + step, y),
+/// step = +-1, by area: from the pixel the profile walks into the region and out of it while the
+/// grey level keeps rising toward the region's side / falling toward the outside (at most
+/// `max_walk` pixels each way: the plateaus A and B), and the edge lies where a step from A to B
+/// would hold the same area: x_in + step * (sum of (v - B) / (A - B) - 0.5) over the walked pixels,
+/// x_in the innermost. For a blurred step whose blur is symmetric this is the step's position
+/// whatever A, B and the threshold. `invert`: the region is the dark side. Returns NaN when the
+/// contrast |A - B| is below `min_contrast` (the caller keeps its threshold crossing).
+float EdgeByArea(ImageView<const uint8_t> image, int x, int y, int step, bool invert,
+                 int max_walk = 4, float min_contrast = 24);
 
 /// Traces the contours of the region of `image` (>= threshold, or < threshold when inverted),
 /// restricted to `mask` != 0 when `mask` is not empty (same size as `image`). Throws ff::Error

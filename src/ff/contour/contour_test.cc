@@ -216,6 +216,67 @@ TEST(Contour, TracerWithSpansEqualsTraceWithMaskImage) {
   EXPECT_THROW(spans.AddConvexHull(bright[0], 65), Error);
 }
 
+// One row of a blurred step edge at `edge` (x < edge: `region`, beyond: `outside`), each pixel
+// the mean of 16 samples of a Gaussian-blurred (sigma 0.7 px) step, rounded to grey levels.
+Image<uint8_t> BlurredStepRow(int w, double edge, int region, int outside) {
+  Image<uint8_t> img(w, 1);
+  for (int x = 0; x < w; ++x) {
+    double v = 0;
+    for (int s = 0; s < 16; ++s) {
+      const double u = x - 0.5 + (s + 0.5) / 16.0;
+      v += 0.5 * std::erfc((u - edge) / (0.7 * std::sqrt(2.0)));  // 1 inside, 0 outside
+    }
+    img(x, 0) = static_cast<uint8_t>(std::lround(outside + (region - outside) * v / 16.0));
+  }
+  return img;
+}
+
+TEST(Contour, EdgeByAreaDoesNotDependOnTheBrightness) {
+  // The same edge at 10.3 px seen at two brightnesses (two cameras seeing a retro-reflective
+  // sheet at different entrance angles): the threshold crossing moves, the area edge does not.
+  for (const double edge : {10.3, 10.75}) {
+    float area[2], thresholded[2];
+    const int bright[2] = {142, 200};
+    for (int k = 0; k < 2; ++k) {
+      const Image<uint8_t> img = BlurredStepRow(24, edge, bright[k], 6);
+      int x = 0;  // the last region pixel (>= 100)
+      while (x + 1 < 24 && img(x + 1, 0) >= 100) ++x;
+      area[k] = EdgeByArea(img, x, 0, +1, false);
+      const float g0 = img(x, 0), g1 = img(x + 1, 0);
+      thresholded[k] = x + (g0 - 99.5f) / (g0 - g1);
+      EXPECT_NEAR(area[k], edge, 0.03) << bright[k];
+    }
+    EXPECT_LT(std::abs(area[0] - area[1]), 0.03f);
+    EXPECT_GT(std::abs(thresholded[0] - thresholded[1]), 0.1f);  // what the threshold does
+    // The dark side as the region (a finger over the sheet), its outside neighbour at -x.
+    const Image<uint8_t> img = BlurredStepRow(24, edge, 180, 8);
+    int x = 0;  // the first dark pixel (< 100)
+    while (x < 23 && img(x, 0) >= 100) ++x;
+    EXPECT_NEAR(EdgeByArea(img, x, 0, -1, true), edge, 0.03);
+  }
+  // No contrast, or the neighbour outside the image: NaN (the caller keeps its crossing).
+  const Image<uint8_t> flat(8, 1, 120);
+  EXPECT_TRUE(std::isnan(EdgeByArea(flat, 3, 0, +1, false)));
+  EXPECT_TRUE(std::isnan(EdgeByArea(flat, 7, 0, +1, false)));
+  // Traced with area_subpixel, a sharp disc's crossings lie on its circle as before.
+  const float cx = 60.3f, cy = 50.7f, r = 30.2f;
+  TraceOptions o;
+  o.threshold = 125;
+  o.area_subpixel = true;
+  std::vector<Contour> contours;
+  TraceContours(Disc(128, 100, cx, cy, r, 240, 10), ImageView<const uint8_t>(), o, contours);
+  ASSERT_EQ(contours.size(), 1u);
+  int checked = 0;
+  for (int i = 0; i < contours[0].size(); ++i) {
+    const Eigen::Vector2f p = contours[0].points[i];
+    if (!contours[0].crossing[i] || std::abs(p.y() - cy) > 0.7f * r) continue;
+    const float dx = std::sqrt(r * r - (p.y() - cy) * (p.y() - cy));
+    EXPECT_NEAR(std::abs(p.x() - cx), dx, 0.1f) << p.transpose();
+    ++checked;
+  }
+  EXPECT_GT(checked, 40);
+}
+
 TEST(Contour, RejectsBadInput) {
   std::vector<Contour> out;
   TraceOptions o;

@@ -187,15 +187,42 @@ StereoCalibration CalibrateStereo(const std::vector<Image<uint8_t>>& left,
   c.rms_right_px =
       cv::calibrateCamera(objects, corners_r, cv::Size(w, h), Mr, Dr, rv, tv, intrinsic_flags);
   cv::Mat R, T, E, F;
-  c.rms_stereo_px = cv::stereoCalibrate(objects, corners_l, corners_r, Ml, Dl, Mr, Dr,
-                                        cv::Size(w, h), R, T, E, F, cv::CALIB_FIX_INTRINSIC);
+  const double rms_stereo = cv::stereoCalibrate(objects, corners_l, corners_r, Ml, Dl, Mr, Dr,
+                                                cv::Size(w, h), R, T, E, F,
+                                                cv::CALIB_FIX_INTRINSIC);
+  StereoCalibration rectified = RectifyStereo(
+      FromCv(Ml, Dl, w, h), FromCv(Mr, Dr, w, h),
+      Rigid3d(ToEigen3(R), Eigen::Vector3d(T.at<double>(0), T.at<double>(1), T.at<double>(2))));
+  rectified.views = c.views;
+  rectified.rms_left_px = c.rms_left_px;
+  rectified.rms_right_px = c.rms_right_px;
+  rectified.rms_stereo_px = rms_stereo;
+  return rectified;
+}
+
+StereoCalibration RectifyStereo(const Intrinsics& left, const Intrinsics& right,
+                                const Rigid3d& right_from_left) {
+  left.Check();
+  right.Check();
+  FF_CHECK(left.width == right.width && left.height == right.height,
+           "RectifyStereo: the cameras have different image sizes");
+  const Eigen::Vector3d t = right_from_left.translation();
+  FF_CHECK(t.allFinite() && t.norm() > 1e-6, "RectifyStereo: the cameras must be apart");
+  const int w = left.width, h = left.height;
+  const Eigen::Matrix3d r = right_from_left.rotation_matrix();
+  cv::Mat R(3, 3, CV_64F), T(3, 1, CV_64F);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) R.at<double>(i, j) = r(i, j);
+    T.at<double>(i) = t(i);
+  }
   cv::Mat R1, R2, P1, P2, Q;
-  cv::stereoRectify(Ml, Dl, Mr, Dr, cv::Size(w, h), R, T, R1, R2, P1, P2, Q,
-                    cv::CALIB_ZERO_DISPARITY, 0.0, cv::Size(w, h));
-  c.left = FromCv(Ml, Dl, w, h);
-  c.right = FromCv(Mr, Dr, w, h);
-  c.right_from_left =
-      Rigid3d(ToEigen3(R), Eigen::Vector3d(T.at<double>(0), T.at<double>(1), T.at<double>(2)));
+  cv::stereoRectify(CameraMatrix(left), DistCoeffs(left), CameraMatrix(right), DistCoeffs(right),
+                    cv::Size(w, h), R, T, R1, R2, P1, P2, Q, cv::CALIB_ZERO_DISPARITY, 0.0,
+                    cv::Size(w, h));
+  StereoCalibration c;
+  c.left = left;
+  c.right = right;
+  c.right_from_left = right_from_left;
   c.rect_from_left = ToEigen3(R1);
   c.rect_from_right = ToEigen3(R2);
   c.rectified = Intrinsics(P1.at<double>(0, 0), P1.at<double>(1, 1), P1.at<double>(0, 2),

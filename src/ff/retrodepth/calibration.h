@@ -63,6 +63,13 @@ StereoCalibration CalibrateStereo(const std::vector<Image<uint8_t>>& left,
                                   const std::vector<Image<uint8_t>>& right,
                                   const CheckerboardOptions& board);
 
+/// Rectification (cv::stereoRectify, alpha 0, zero disparity at infinity) of a rig with known
+/// intrinsics and extrinsics: the rest of a StereoCalibration (rms and views stay 0). With the
+/// simulator's true rig this is the exact calibration (a reference for diagnostics and tests).
+/// Throws ff::Error for different image sizes or coincident cameras.
+StereoCalibration RectifyStereo(const Intrinsics& left, const Intrinsics& right,
+                                const Rigid3d& right_from_left);
+
 /// Renders `board.views` checkerboard poses with the rig and calibrates from them.
 StereoCalibration CalibrateSimulatedRig(const sim::IrStereoRig& rig,
                                         const CheckerboardOptions& board);

@@ -67,6 +67,28 @@ TEST(Calibration, RecoversTheSimulatedRigAndRectifiesScanlines) {
   EXPECT_THROW(rect.Rectify(1, small, out), Error);
 }
 
+TEST(Calibration, RectifyStereoOfTheTrueRigIsExact) {
+  sim::IrStereoOptions o;
+  const sim::IrStereoRig rig(o);
+  const StereoCalibration c =
+      RectifyStereo(rig.left_intrinsics(), rig.right_intrinsics(), rig.left_from_right().inverse());
+  EXPECT_NEAR(c.baseline_m, o.baseline_m, 1e-9);
+  for (const Eigen::Vector3d& p :
+       {Eigen::Vector3d(0.0, 0.0, 1.0), Eigen::Vector3d(0.25, -0.12, 0.95),
+        Eigen::Vector3d(-0.3, 0.15, 0.6)}) {
+    const Eigen::Vector3d p_right = rig.left_from_right().inverse() * p;
+    const Eigen::Vector2d l = Rectified(c, 0, RawPixel(rig.left_intrinsics(), p));
+    const Eigen::Vector2d r = Rectified(c, 1, RawPixel(rig.right_intrinsics(), p_right));
+    EXPECT_NEAR(l.y(), r.y(), 0.01) << p.transpose();
+    const double z_rect = (c.rect_from_left * p).z();
+    EXPECT_NEAR(c.DepthFromDisparity(l.x() - r.x()), z_rect, 1e-4 * z_rect) << p.transpose();
+  }
+  Intrinsics small = rig.right_intrinsics();
+  small.width /= 2;
+  EXPECT_THROW(RectifyStereo(rig.left_intrinsics(), small, rig.left_from_right().inverse()), Error);
+  EXPECT_THROW(RectifyStereo(rig.left_intrinsics(), rig.right_intrinsics(), Rigid3d()), Error);
+}
+
 TEST(Calibration, RejectsBadInput) {
   CheckerboardOptions board;
   std::vector<Image<uint8_t>> l(4, Image<uint8_t>(64, 64, 0)), r(3, Image<uint8_t>(64, 64, 0));

@@ -156,6 +156,7 @@ void Panel(const UserTaskResult& r, bool touch, int a, int b, int x0, Image<Rgb8
 
 void UserTaskOptions::Check() const {
   refine.Check();
+  surface.Check();
   FF_CHECK(std::isfinite(rig_height_m) && rig_height_m >= 0.6 && rig_height_m <= 2.0,
            "UserTaskOptions: rig_height_m must be in [0.6, 2] m");
   FF_CHECK(std::isfinite(cube_size_m) && cube_size_m >= 0.03 && cube_size_m <= 0.4,
@@ -247,35 +248,6 @@ bool FindPointingFingertip(const std::vector<Contour3D>& contours, const Fingert
   if (refine) RefineFingertip(*hand, i, *refine, tip);
   if (pixel) *pixel = hand->contour.points[i];
   return true;
-}
-
-WidgetPlane FitSurfacePlane(const std::vector<Eigen::Vector3f>& points) {
-  // RANSAC over point triples (fixed seed: deterministic), 3 mm inlier band, then the least-squares
-  // plane of the best consensus set.
-  std::vector<Eigen::Vector3f> finite;
-  for (const Eigen::Vector3f& p : points) {
-    if (p.allFinite()) finite.push_back(p);
-  }
-  if (finite.size() < 20) return WidgetPlane{};
-  std::mt19937 rng(12345);
-  std::uniform_int_distribution<size_t> pick(0, finite.size() - 1);
-  const float band = 0.003f;
-  Eigen::Vector3f best_n = Eigen::Vector3f::Zero(), best_p = Eigen::Vector3f::Zero();
-  int best_count = -1;
-  for (int it = 0; it < 300; ++it) {
-    const Eigen::Vector3f a = finite[pick(rng)], b = finite[pick(rng)], c = finite[pick(rng)];
-    Eigen::Vector3f n = (b - a).cross(c - a);
-    if (n.norm() < 1e-9f) continue;
-    n.normalize();
-    int count = 0;
-    for (const Eigen::Vector3f& p : finite) count += std::abs(n.dot(p - a)) < band;
-    if (count > best_count) best_count = count, best_n = n, best_p = a;
-  }
-  Contour3D inliers;
-  for (const Eigen::Vector3f& p : finite) {
-    if (std::abs(best_n.dot(p - best_p)) < band) inliers.points.push_back(p);
-  }
-  return FitWidgetPlane(inliers);
 }
 
 sim::HandPose PointingUserPose(const Eigen::Vector3d& target, bool touch, double surface_z,
@@ -394,6 +366,29 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
     double height = 0;
   };
   int64_t frame_index = 0;
+  // RetroDepth's model of the sheet's surface, from frames of the empty table (their own noise
+  // draws: the trials' frame indices stay as they were).
+  SurfaceModel sheet_model(options.surface);
+  auto sheet_of = [](const RetroDepthFrame& f) {
+    // The widget the hand is over: the largest widget contour (the large sheet).
+    const Contour3D* sheet_contour = nullptr;
+    for (const Contour3D& w : f.widgets) {
+      if (w.valid() && (!sheet_contour || w.contour.size() > sheet_contour->contour.size())) {
+        sheet_contour = &w;
+      }
+    }
+    return sheet_contour;
+  };
+  if (options.surface_model) {
+    tracer.SetHand(nullptr);
+    for (int k = 0; k < 4 * options.surface.fit_frames && !sheet_model.valid(); ++k) {
+      rig.Render(tracer, world_from_left, 5000000 + k, raw);
+      rectifier.Rectify(0, raw.left, rl);
+      rectifier.Rectify(1, raw.right, rr);
+      retro.Process(rl, rr, frame);
+      if (const Contour3D* c = sheet_of(frame)) sheet_model.Update(*c);
+    }
+  }
   auto observe = [&](const Eigen::Vector3d& target, bool touch, uint64_t key, Seen seen[2]) {
     sim::HandShape shape;
     const sim::HandPose pose = PointingUserPose(target, touch, surface_z, options, key, shape);
@@ -411,15 +406,14 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
       seen[0].found = true;
       seen[0].tip = world_from_rect * tip.cast<double>();
       if (touch) {
-        // The widget the hand is over: the largest widget contour (the large sheet).
-        const Contour3D* sheet_contour = nullptr;
-        for (const Contour3D& w : frame.widgets) {
-          if (w.valid() && (!sheet_contour || w.contour.size() > sheet_contour->contour.size())) {
-            sheet_contour = &w;
-          }
+        const Contour3D* sheet_contour = sheet_of(frame);
+        WidgetPlane plane;
+        if (options.surface_model) {
+          if (sheet_contour) sheet_model.Update(*sheet_contour);
+          if (sheet_model.valid()) plane = sheet_model.plane();
+        } else if (sheet_contour) {
+          plane = FitSurfacePlane(sheet_contour->points);
         }
-        const WidgetPlane plane =
-            sheet_contour ? FitSurfacePlane(sheet_contour->points) : WidgetPlane{};
         seen[0].found = plane.valid;
         seen[0].height = plane.Distance(tip);
         seen[0].normal = world_R_rect * plane.normal.cast<double>();
@@ -518,6 +512,10 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
     result.touch_xy_calibrated[s].trials = result.touch[s].trials;
     result.touch_xy_calibrated[s] = Summarise(result.touch_xy_calibrated[s]);
   }
+  result.surface_frames = sheet_model.frames();
+  result.surface_refits = sheet_model.refits();
+  result.surface_inliers = sheet_model.last_inlier_fraction();
+  result.surface_rms_m = sheet_model.plane().rms_m;
   tracer.SetHand(nullptr);
   result.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
@@ -566,6 +564,16 @@ nlohmann::json ToJson(const UserTaskResult& r, const UserTaskOptions& options) {
                      {{"retrodepth", options.refine_tips[0]},
                       {"kinectlight", options.refine_tips[1]}}},
                     {"calibration_touches", options.calibration_touches},
+                    {"retrodepth_surface",
+                     options.surface_model
+                         ? nlohmann::json{{"model", "SurfaceModel (empty-table frames, updated "
+                                                    "from the unoccluded border)"},
+                                          {"fit_frames", options.surface.fit_frames},
+                                          {"frames", r.surface_frames},
+                                          {"refits", r.surface_refits},
+                                          {"last_inlier_fraction", r.surface_inliers},
+                                          {"rms_mm", 1000 * r.surface_rms_m}}
+                         : nlohmann::json{{"model", "FitSurfacePlane per frame"}}},
                     {"trials_per_target", options.touch_trials}};
   tasks["rig_height_m"] = options.rig_height_m;
   tasks["cube_size_m"] = options.cube_size_m;

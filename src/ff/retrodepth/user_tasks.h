@@ -10,8 +10,9 @@
 //    apart on the large sheet (thesis: 12 targets 5 cm apart), `touch_trials` touches each; the
 //    fingertip rests on the sheet (the simulator places the fingertip sphere in contact). The
 //    estimated touch point is the fingertip moved by the system's rest contact level along the
-//    normal of the plane the system itself measured (RetroDepth: the widget plane fitted to the
-//    sheet's 3D contour; KinectLight: the plane of its background) -> 95 % 3D bounds. The rest
+//    normal of the plane the system itself measured (RetroDepth: its SurfaceModel of the sheet,
+//    fitted to the sheet's 3D contour in frames of the empty table and updated from the border's
+//    unoccluded part; KinectLight: the plane of its background) -> 95 % 3D bounds. The rest
 //    contact level (how high the measured fingertip sits over the plane at contact) is
 //    calibrated per system from `calibration_touches` extra touches, as a touch surface is
 //    calibrated before use. Touch errors are taken in the frame of the system's own surface:
@@ -80,6 +81,12 @@ struct UserTaskOptions {
   // level (the fingertip's measured height over its own plane at contact; median). 0 = use
   // touch.contact_offset_m for both.
   int calibration_touches = 6;  // (their median x, y errors give UserTaskResult's xy offsets)
+  // RetroDepth's touch surface: a SurfaceModel of the large sheet fitted to `surface.fit_frames`
+  // frames of the empty table (before the calibration touches, as KinectLight's background is
+  // captured from 8 empty depth maps) and updated in every touch frame from the unoccluded part
+  // of the sheet's border. false: a plane fitted (FitSurfacePlane) to each frame's sheet contour.
+  bool surface_model = true;
+  SurfaceModelOptions surface;
   int arm_band_px = 12;  // PointingFingertip: contour pixels this close to the lowest are the arm
   // The fingertip's depth from the rim of the finger's rounded end (RefineFingertip) instead of
   // the contour point's, per system: [0] RetroDepth, [1] KinectLight. Off: on the touch task it
@@ -106,11 +113,6 @@ int PointingFingertip(const Contour3D& hand, const std::vector<int>& candidates,
 bool FindPointingFingertip(const std::vector<Contour3D>& contours, const FingertipOptions& options,
                            int arm_band_px, Eigen::Vector3f& tip, Eigen::Vector2f* pixel = nullptr,
                            const FingertipRefineOptions* refine = nullptr);
-
-/// Plane through the finite `points`, robust to outliers (a widget's outer contour also runs along
-/// the silhouette of an arm that crosses its border): RANSAC over point triples with a 3 mm band,
-/// then least squares over the largest consensus set. Invalid when fewer than 20 points.
-WidgetPlane FitSurfacePlane(const std::vector<Eigen::Vector3f>& points);
 
 /// Pose of a user (`posture`, default pointing) whose index silhouette tip is at `target`
 /// (world, z up); `touch`: the fingertip sphere rests on the plane z = surface_z. `key` picks the
@@ -141,6 +143,10 @@ struct UserTaskResult {
   // be calibrated in x, y as well; the plain Fig. 3.13 bounds are touch[]).
   Eigen::Vector2d touch_xy_offset_m[2] = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
   SystemTaskStats touch_xy_calibrated[2];
+  // RetroDepth's sheet model at the end of the touch task (UserTaskOptions::surface_model):
+  // frames in it, refits after a move, inlier fraction of the last frame, rms about the plane.
+  int surface_frames = 0, surface_refits = 0;
+  double surface_inliers = 0, surface_rms_m = 0;
   double seconds = 0;  // wall clock of both tasks
 };
 

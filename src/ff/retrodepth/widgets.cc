@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include <Eigen/Eigenvalues>
 
@@ -35,6 +36,137 @@ WidgetPlane FitWidgetPlane(const Contour3D& widget, int min_points) {
   plane.rms_m = static_cast<float>(std::sqrt(std::max(0.0, eig.eigenvalues()(0)) / n));
   plane.valid = true;
   return plane;
+}
+
+WidgetPlane FitSurfacePlane(const std::vector<Eigen::Vector3f>& points) {
+  // RANSAC over point triples (fixed seed: deterministic), 3 mm inlier band, then the least-squares
+  // plane of the best consensus set.
+  std::vector<Eigen::Vector3f> finite;
+  for (const Eigen::Vector3f& p : points) {
+    if (p.allFinite()) finite.push_back(p);
+  }
+  if (finite.size() < 20) return WidgetPlane{};
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<size_t> pick(0, finite.size() - 1);
+  const float band = 0.003f;
+  Eigen::Vector3f best_n = Eigen::Vector3f::Zero(), best_p = Eigen::Vector3f::Zero();
+  int best_count = -1;
+  for (int it = 0; it < 300; ++it) {
+    const Eigen::Vector3f a = finite[pick(rng)], b = finite[pick(rng)], c = finite[pick(rng)];
+    Eigen::Vector3f n = (b - a).cross(c - a);
+    if (n.norm() < 1e-9f) continue;
+    n.normalize();
+    int count = 0;
+    for (const Eigen::Vector3f& p : finite) count += std::abs(n.dot(p - a)) < band;
+    if (count > best_count) best_count = count, best_n = n, best_p = a;
+  }
+  Contour3D inliers;
+  for (const Eigen::Vector3f& p : finite) {
+    if (std::abs(best_n.dot(p - best_p)) < band) inliers.points.push_back(p);
+  }
+  return FitWidgetPlane(inliers);
+}
+
+void MeasuredPoints(const Contour3D& widget, std::vector<Eigen::Vector3f>& out) {
+  const size_t n = std::min(widget.points.size(), widget.raw_depth_m.size());
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3f& p = widget.points[i];
+    const float raw = widget.raw_depth_m[i];
+    // The point lies on its pixel's ray at its (smoothed) depth p.z(): move it along the ray.
+    if (!std::isfinite(raw) || !p.allFinite() || !(p.z() > 0)) continue;
+    out.push_back(p * (raw / p.z()));
+  }
+}
+
+void SurfaceModelOptions::Check() const {
+  FF_CHECK(fit_frames >= 1 && fit_frames <= 1000, "SurfaceModelOptions: fit_frames in 1..1000");
+  FF_CHECK(std::isfinite(band_m) && band_m > 0 && band_m < 0.05f,
+           "SurfaceModelOptions: band_m in (0, 5 cm)");
+  FF_CHECK(std::isfinite(min_inliers) && min_inliers > 0 && min_inliers < 1,
+           "SurfaceModelOptions: min_inliers in (0, 1)");
+  FF_CHECK(moved_frames >= 1, "SurfaceModelOptions: moved_frames must be >= 1");
+  FF_CHECK(min_points >= 20, "SurfaceModelOptions: min_points must be >= 20");
+}
+
+SurfaceModel::SurfaceModel(const SurfaceModelOptions& options) : options_(options) {
+  options_.Check();
+}
+
+void SurfaceModel::Reset() {
+  weight_ = 0;
+  sum_.setZero();
+  sum_sq_.setZero();
+  plane_ = WidgetPlane{};
+  frames_ = 0;
+  outlier_frames_ = 0;
+  last_inliers_ = 0;
+}
+
+void SurfaceModel::Refit() {
+  const Eigen::Vector3d c = sum_ / weight_;
+  const Eigen::Matrix3d cov = sum_sq_ / weight_ - c * c.transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  Eigen::Vector3d normal = eig.eigenvectors().col(0);  // smallest eigenvalue
+  if (normal.z() > 0) normal = -normal;                // toward the cameras
+  plane_.centroid = c.cast<float>();
+  plane_.normal = normal.cast<float>();
+  plane_.rms_m = static_cast<float>(std::sqrt(std::max(0.0, eig.eigenvalues()(0))));
+  plane_.valid = true;
+}
+
+bool SurfaceModel::Update(const Contour3D& widget) {
+  points_.clear();
+  if (options_.measured_only) {
+    MeasuredPoints(widget, points_);
+  } else {
+    for (const Eigen::Vector3f& p : widget.points) {
+      if (p.allFinite()) points_.push_back(p);
+    }
+  }
+  if (static_cast<int>(points_.size()) < options_.min_points) return false;
+  WidgetPlane reference = plane_;
+  if (!plane_.valid) {
+    reference = FitSurfacePlane(points_);  // the first frame: robust to an arm over the border
+    if (!reference.valid) return false;
+  }
+  int inliers = 0;
+  for (const Eigen::Vector3f& p : points_) inliers += std::abs(reference.Distance(p)) < options_.band_m;
+  last_inliers_ = static_cast<float>(inliers) / static_cast<float>(points_.size());
+  if (plane_.valid && last_inliers_ < options_.min_inliers) {
+    // Few points on the model: an arm hides much of the border (the rest still lies on the
+    // model, and no other plane holds many more points), or the widget moved (the frame's own
+    // plane holds the points the model lost). Refit once a move persists.
+    const WidgetPlane own = FitSurfacePlane(points_);
+    int own_inliers = 0;
+    for (const Eigen::Vector3f& p : points_) own_inliers += std::abs(own.Distance(p)) < options_.band_m;
+    if (own.valid && inliers < options_.min_inliers * own_inliers) {
+      if (++outlier_frames_ < options_.moved_frames) return false;
+      ++refits_;
+      Reset();
+      return Update(widget);
+    }
+  }
+  outlier_frames_ = 0;
+  if (inliers < options_.min_points) return false;
+  // A running mean over about the last fit_frames frames (each frame weighs alike).
+  if (frames_ >= options_.fit_frames) {
+    const double keep = 1.0 - 1.0 / options_.fit_frames;
+    weight_ *= keep;
+    sum_ *= keep;
+    sum_sq_ *= keep;
+  }
+  const double w = 1.0 / inliers;
+  for (const Eigen::Vector3f& p : points_) {
+    if (!(std::abs(reference.Distance(p)) < options_.band_m)) continue;
+    const Eigen::Vector3d q = p.cast<double>();
+    sum_ += w * q;
+    sum_sq_ += w * q * q.transpose();
+  }
+  weight_ += 1.0;
+  ++frames_;
+  Refit();
+  plane_.points = inliers;
+  return true;
 }
 
 Eigen::Matrix4f WidgetPose(const Contour3D& widget, const WidgetPlane& plane) {

@@ -32,6 +32,67 @@ struct WidgetPlane {
 /// Least-squares plane through the widget contour's valid 3D points (needs min_points).
 WidgetPlane FitWidgetPlane(const Contour3D& widget, int min_points = 20);
 
+/// Plane through the finite `points`, robust to outliers (a widget's outer contour also runs along
+/// the silhouette of an arm that crosses its border): RANSAC over point triples with a 3 mm band,
+/// then least squares over the largest consensus set. Invalid when fewer than 20 points.
+WidgetPlane FitSurfacePlane(const std::vector<Eigen::Vector3f>& points);
+
+/// The 3D points of `widget` whose depth the stereo measured (Contour3D::raw_depth_m finite: the
+/// matched scanline crossings that survived the outlier rules), at that depth: the gaps that
+/// post-processing filled by interpolation along the contour, and the smoothing, left out.
+/// Appends to `out`.
+void MeasuredPoints(const Contour3D& widget, std::vector<Eigen::Vector3f>& out);
+
+struct SurfaceModelOptions {
+  int fit_frames = 8;       // frames of the widget accumulated before the model is used
+  float band_m = 0.003f;    // a measured border point this close to the model is unoccluded
+  // The widget has moved when fewer than this fraction of a frame's points lie on the model and
+  // fewer than this fraction of the number on the frame's own RANSAC plane (an arm hiding the
+  // border lowers the first, not the second).
+  float min_inliers = 0.5f;
+  int moved_frames = 3;      // frames in a row below min_inliers before the model is refitted
+  int min_points = 40;       // points a frame needs to count
+  // Only the points whose depth the stereo measured (MeasuredPoints) instead of all of the
+  // contour's lifted points. Off: on the touch task the border's filled gaps (top and bottom
+  // edges, straight lines between measured corners) constrain the plane too (docs/retrodepth.md).
+  bool measured_only = false;
+  void Check() const;
+};
+
+/// A widget's surface kept over frames (the touch surface), instead of a plane per frame fitted
+/// to whatever part of the border the hand leaves visible: the least-squares plane of the
+/// border points (finite contour points, or MeasuredPoints) of `fit_frames` frames, then updated from each frame's
+/// unoccluded points only (those within `band_m` of the model; an arm crossing the border lies
+/// above it), a running mean over the last ~fit_frames frames. When the frame's points agree
+/// with another plane instead (see min_inliers) for `moved_frames` frames in a row, the widget
+/// has moved: the model starts again from that frame (a RANSAC plane, FitSurfacePlane), and is
+/// valid again after `fit_frames` frames.
+class SurfaceModel {
+ public:
+  explicit SurfaceModel(const SurfaceModelOptions& options = {});
+  /// Feeds one frame's contour of the widget (rectified left camera frame). Returns true when
+  /// the frame's points were taken into the model.
+  bool Update(const Contour3D& widget);
+  void Reset();
+  /// The model's plane; valid once `fit_frames` frames went into it.
+  const WidgetPlane& plane() const { return plane_; }
+  bool valid() const { return plane_.valid && frames_ >= options_.fit_frames; }
+  int frames() const { return frames_; }   // frames in the model since the last (re)fit
+  int refits() const { return refits_; }   // times the model started again after a move
+  float last_inlier_fraction() const { return last_inliers_; }
+
+ private:
+  void Refit();
+  SurfaceModelOptions options_;
+  std::vector<Eigen::Vector3f> points_;  // this frame's measured points (buffer)
+  double weight_ = 0;
+  Eigen::Vector3d sum_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sum_sq_ = Eigen::Matrix3d::Zero();
+  WidgetPlane plane_;
+  int frames_ = 0, refits_ = 0, outlier_frames_ = 0;
+  float last_inliers_ = 0;
+};
+
 /// rect_from_widget: origin at the contour centroid, z = -normal (into the table), x along the
 /// contour's principal axis in the plane (sign: toward +x of the image), y = z cross x.
 Eigen::Matrix4f WidgetPose(const Contour3D& widget, const WidgetPlane& plane);

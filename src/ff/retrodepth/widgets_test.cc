@@ -74,6 +74,71 @@ TEST(Widgets, PlaneAndPoseOfATiltedRectangle) {
   EXPECT_FALSE(FitWidgetPlane(few).valid);
 }
 
+// A widget border on the plane z = 0.8 + 0.05 x (rectified frame, m): a rectangle of measured
+// points (raw depth = depth) with 0.5 mm noise, where `hidden` of every 10 points are replaced by
+// an arm 8 cm above the sheet; gap points (no raw depth) sit 2 cm off the plane.
+Contour3D Border(int frame, int hidden, double shift_m = 0) {
+  Contour3D c;
+  for (int i = 0; i < 400; ++i) {
+    const double t = i / 400.0;
+    const double x = -0.2 + 0.4 * (i < 200 ? t * 2 : 2 - t * 2);
+    const double y = i < 200 ? -0.15 : 0.15;
+    double z = 0.8 + 0.05 * x + shift_m + 0.0005 * (((i * 7919 + frame * 104729) % 13) - 6) / 6.0;
+    float raw = static_cast<float>(z);
+    if (i % 10 < hidden) {  // the arm, nearer (not flat)
+      z -= 0.08 + 0.03 * std::sin(0.37 * i);
+      raw = static_cast<float>(z);
+    }
+    if (i % 50 == 7) raw = std::nanf(""), z += 0.02;               // a gap filled wrongly
+    c.points.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+    c.depth_m.push_back(static_cast<float>(z));
+    c.raw_depth_m.push_back(raw);
+  }
+  c.matched = 400;
+  return c;
+}
+
+TEST(Widgets, SurfaceModelKeepsTheBorderPlaneAndRefitsWhenTheWidgetMoves) {
+  const Eigen::Vector3f n = Eigen::Vector3f(0.05f, 0, -1).normalized();
+  const Eigen::Vector3f on_plane(0, 0, 0.8f);
+  SurfaceModelOptions o;
+  o.fit_frames = 4;
+  o.measured_only = true;  // the gap points (2 cm off) are left out
+  SurfaceModel model(o);
+  for (int f = 0; f < 3; ++f) {
+    EXPECT_TRUE(model.Update(Border(f, 0)));
+    EXPECT_FALSE(model.valid());
+  }
+  EXPECT_TRUE(model.Update(Border(3, 0)));
+  ASSERT_TRUE(model.valid());
+  EXPECT_GT(model.plane().normal.dot(n), std::cos(0.2f * static_cast<float>(M_PI) / 180));
+  EXPECT_NEAR(model.plane().Distance(on_plane), 0, 2e-4);
+  // An arm over 40 % of the border: the model keeps its plane and learns only from the rest.
+  for (int f = 4; f < 10; ++f) EXPECT_TRUE(model.Update(Border(f, 4)));
+  EXPECT_NEAR(model.plane().Distance(on_plane), 0, 2e-4);
+  EXPECT_NEAR(model.last_inlier_fraction(), 0.6f, 0.02f);
+  // An arm over 70 %: few points on the model, but no other plane holds more: not a move.
+  for (int f = 10; f < 15; ++f) model.Update(Border(f, 7));
+  EXPECT_LT(model.last_inlier_fraction(), 0.5f);
+  EXPECT_TRUE(model.valid());
+  EXPECT_NEAR(model.plane().Distance(on_plane), 0, 2e-4);
+  EXPECT_EQ(model.refits(), 0);
+  // The widget moves 1 cm toward the cameras: after moved_frames frames the model starts again.
+  for (int f = 10; f < 10 + o.moved_frames - 1; ++f) EXPECT_FALSE(model.Update(Border(f, 0, -0.01)));
+  EXPECT_TRUE(model.Update(Border(20, 0, -0.01)));
+  EXPECT_EQ(model.refits(), 1);
+  EXPECT_FALSE(model.valid());
+  for (int f = 21; f < 24; ++f) model.Update(Border(f, 0, -0.01));
+  ASSERT_TRUE(model.valid());
+  EXPECT_NEAR(model.plane().Distance(on_plane), -0.01f, 2e-4);  // behind the moved sheet
+  // Too few measured points: not taken; bad options are refused.
+  Contour3D none = Border(0, 0);
+  none.raw_depth_m.assign(none.raw_depth_m.size(), std::nanf(""));
+  EXPECT_FALSE(model.Update(none));
+  o.min_inliers = 1.5f;
+  EXPECT_THROW(SurfaceModel bad(o), Error);
+}
+
 TEST(Widgets, FingertipAtTheTipOfAFingerShape) {
   // A palm (square) with one finger pointing up (-y): the finger tip is the sharp convex peak;
   // the palm's corners are 90 degrees and the finger's base is concave.
