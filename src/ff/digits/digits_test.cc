@@ -1,4 +1,5 @@
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -574,11 +575,14 @@ TEST(DigitsKinematics, IkUsesTheKnuckleEndOfACurledFinger) {
                                   pinhole.fy * (ce.y() - ee.w()) / ce.z() + pinhole.cy);
       EXPECT_LT((top_e - top).norm(), 3.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
       Eigen::Vector3f lp_e;
-      ASSERT_TRUE(models[f].LaserAt(est.a, est.b, lp_e));
+      ASSERT_TRUE(models[f].LaserAtDip(est.a, est.b, est.dip_free ? est.dip : kDipPerPip * est.b, lp_e));
       EXPECT_LT((ApplyAbduction(models[f], lp_e.cast<double>(), est.abd) - las).norm(), 0.002) << sim::FingerName(f);
       EXPECT_NEAR(est.a / kDeg, ab[0], 5.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
       EXPECT_NEAR(est.b / kDeg, ab[1], 10.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
-      EXPECT_FALSE(est.dip_free) << "a knuckle says nothing about DIP";
+      // A knuckle says nothing about DIP, the laser on a curled finger does (its distal part):
+      // DIP is free there and returns the observation's (coupled) DIP.
+      ASSERT_TRUE(est.dip_free) << sim::FingerName(f);
+      EXPECT_NEAR(est.dip / kDeg, kDipPerPip * ab[1], 12.0) << sim::FingerName(f) << " " << ab[0] << "/" << ab[1];
       ++checked;
     }
   EXPECT_GT(checked, 3);
@@ -617,6 +621,70 @@ TEST(DigitsKinematics, IkPlacesAHiddenEndBetweenWhereItVanishesAndTheDigitInFron
   EXPECT_NEAR(est.b / kDeg, 40, 8.0);
   EXPECT_LT(std::abs(end_top(est.a, est.b, est.abd) - v), 10.0);
   EXPECT_FALSE(est.dip_free);
+}
+
+TEST(DigitsKinematics, DipRatioTablesAreTheModelsLaserPoint) {
+  // The DIP-free laser tables: at a node the model's laser centroid of that pose, between ratio
+  // nodes near it, at the coupling's ratio the coupled table.
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const FingerModelOptions mo;
+  const auto models = BuildFingerModels(cal, mo);
+  int checked = 0;
+  for (int f = sim::kIndex; f <= sim::kPinky; ++f) {
+    const FingerModel& m = models[f];
+    ASSERT_EQ(m.nr, mo.dip_ratio_count);
+    ASSERT_EQ(m.laser_dip.size(), static_cast<std::size_t>(m.nr) * m.na * m.nb);
+    // Grid nodes near MCP 85, PIP 100.
+    const double a = m.a0 + std::lround((85 * kDeg - m.a0) / m.da) * m.da;
+    const double b = m.b0 + std::lround((100 * kDeg - m.b0) / m.db) * m.db;
+    for (double r : {mo.dip_ratio_min, mo.dip_ratio_min + mo.dip_ratio_step, 0.6}) {
+      Eigen::Vector3d truth;
+      if (!ModelLaserPoint(cal, f, {a, 0, b, r * b}, mo.laser_ray_step_rad, truth)) continue;
+      Eigen::Vector3f p;
+      ASSERT_TRUE(m.LaserAtDip(a, b, r * b, p)) << sim::FingerName(f) << " r " << r;
+      // Linear in the ratio between nodes 0.2 apart: within 2.5 mm on this curled finger (finer
+      // nodes, 0.1, left the four-seed figures unchanged: docs/digits.md).
+      EXPECT_LT((p.cast<double>() - truth).norm(), r == 0.6 ? 2.5e-3 : 1e-5) << sim::FingerName(f) << " r " << r;
+      ++checked;
+    }
+    Eigen::Vector3f coupled, table;
+    if (m.LaserAt(a, b, coupled)) {
+      ASSERT_TRUE(m.LaserAtDip(a, b, kDipPerPip * b, table));
+      EXPECT_LT((coupled - table).norm(), 1e-4) << sim::FingerName(f);
+    }
+  }
+  EXPECT_GE(checked, 8);
+}
+
+TEST(DigitsKinematics, IkFreesDipOnACurledFinger) {
+  // A curled ring finger off the DIP coupling (MCP 88, PIP 103, DIP 65; coupled DIP would be 86):
+  // the model's laser point of that pose and its silhouette end (the PIP knuckle). With the
+  // coupled laser model IK meets the point only at a less curled PIP; with DIP free it meets it
+  // nearer the true PIP (the DIP itself is left to the priors: the curl prior pulls it low).
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  Intrinsics pinhole = cal.intrinsics;
+  pinhole.distortion = Distortion();
+  const FingerModel& m = models[sim::kRing];
+  const double a = 88 * kDeg, b = 103 * kDeg, dip = 65 * kDeg;
+  Eigen::Vector3d las;
+  ASSERT_TRUE(ModelLaserPoint(cal, sim::kRing, {a, 0, b, dip}, 0.4 * kDeg, las));
+  const Eigen::Vector4d e = m.EndAtDip(a, b, dip);
+  const std::vector<Eigen::Vector3d> tips = {Eigen::Vector3d(pinhole.fx * e.x() / e.z() + pinhole.cx,
+                                                             pinhole.fy * (e.y() - e.w()) / e.z() + pinhole.cy,
+                                                             -1.3 * e.head<3>().norm())};
+  IkOptions ik;
+  const DigitAngleEstimate est = SolveIk(m, pinhole, &las, tips, nullptr, ik);
+  ASSERT_TRUE(est.dip_free);
+  Eigen::Vector3f lp;
+  ASSERT_TRUE(m.LaserAtDip(est.a, est.b, est.dip, lp));
+  EXPECT_LT((ApplyAbduction(m, lp.cast<double>(), est.abd) - las).norm(), 0.002);
+  EXPECT_NEAR(est.b / kDeg, 103, 6.0);
+  EXPECT_NEAR(est.a / kDeg, 88, 9.0);
+  ik.dip_free_min_pip_rad = std::numeric_limits<double>::infinity();  // the coupled laser model
+  const DigitAngleEstimate coupled = SolveIk(m, pinhole, &las, tips, nullptr, ik);
+  EXPECT_FALSE(coupled.dip_free);
+  EXPECT_GT(std::abs(coupled.b / kDeg - 103), std::abs(est.b / kDeg - 103) + 3.0);
 }
 
 TEST(DigitsKinematics, FkReturnsTheAnglesOfNaturalFlex) {
@@ -705,6 +773,55 @@ TEST(DigitsGestures, FkTemplatesClassifyTheirOwnEstimates) {
   EXPECT_THROW(ClassifyGestureFromFk(std::array<DigitAngleEstimate, kNumDigits>{}, GestureTemplates()), ff::Error);
 }
 
+TEST(DigitsGestures, TransitionsAreLabelledByTheNearerEnd) {
+  // Frames on the way between two postures (exact estimates on the segment between their
+  // templates, FK flexion and IK angles alike): with the previous frame's gesture the label is
+  // the start up to the middle, the goal beyond, for every ordered pair. Each template alone
+  // (no previous frame) is itself.
+  const DigitsCalibration cal = ExactCalibration(NoiseFree());
+  const auto models = BuildFingerModels(cal);
+  const GestureTemplates t = BuildGestureTemplates(cal, models, FingerModelOptions());
+  ASSERT_EQ(t.angles.size(), GestureNames().size());
+  const std::size_t n = GestureNames().size();
+  auto frame = [&](std::size_t A, std::size_t B, double s, std::array<DigitAngleEstimate, kNumDigits>& fk,
+                   sim::HandPose& ik) {
+    const sim::HandPose pa = sim::NamedPosture(GestureNames()[A]), pb = sim::NamedPosture(GestureNames()[B]);
+    for (int f = 0; f < kNumDigits; ++f) {
+      fk[f] = DigitAngleEstimate();
+      fk[f].valid = true;
+      const double flex = (1 - s) * t.flexion[A][f] + s * t.flexion[B][f];
+      (f == sim::kThumb ? fk[f].a : fk[f].b) = flex;
+      for (int k = 0; k < 4; ++k) ik.angles[f][k] = (1 - s) * pa.angles[f][k] + s * pb.angles[f][k];
+    }
+  };
+  GestureOptions on, off;
+  off.transition_aware = false;
+  int wrong_without = 0;
+  for (std::size_t A = 0; A < n; ++A) {
+    std::array<DigitAngleEstimate, kNumDigits> fk;
+    sim::HandPose ik;
+    frame(A, A, 0, fk, ik);
+    EXPECT_EQ(ClassifyGestureOnPath(fk, ik, t, -1, on), static_cast<int>(A)) << GestureNames()[A];
+    for (std::size_t B = 0; B < n; ++B) {
+      if (B == A) continue;
+      int previous = static_cast<int>(A);
+      for (double s : {0.1, 0.25, 0.4, 0.47, 0.53, 0.6, 0.75, 0.9, 1.0}) {
+        frame(A, B, s, fk, ik);
+        previous = ClassifyGestureOnPath(fk, ik, t, previous, on);
+        EXPECT_EQ(previous, static_cast<int>(s < 0.5 ? A : B))
+            << GestureNames()[A] << " -> " << GestureNames()[B] << " at " << s;
+        wrong_without += ClassifyGestureOnPath(fk, ik, t, -1, off) != static_cast<int>(s < 0.5 ? A : B);
+      }
+    }
+  }
+  // The nearest-template rule reports a third posture on some of these paths.
+  EXPECT_GT(wrong_without, 0);
+  GestureTemplates bad = t;
+  bad.angles.clear();
+  std::array<DigitAngleEstimate, kNumDigits> fk{};
+  EXPECT_THROW(ClassifyGestureOnPath(fk, sim::HandPose(), bad, -1, on), ff::Error);
+}
+
 TEST(DigitsEvalTest, SeveralSeedsArePooledAndListed) {
   // --seeds: each seed its own sequence and noise; the top-level figures pool all frames (the
   // frame-weighted mean of the per-seed figures), per_seed lists each run.
@@ -755,6 +872,12 @@ TEST(DigitsOptionsTest, NonsenseIsRejected) {
   EXPECT_THROW(o.Check(), ff::Error);
   o = DigitsOptions();
   o.ik.hidden_sigma_frac = 0;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.gestures.ik_weight = -1;
+  EXPECT_THROW(o.Check(), ff::Error);
+  o = DigitsOptions();
+  o.models.dip_ratio_step = 0;
   EXPECT_THROW(o.Check(), ff::Error);
   DigitsEvalOptions e;
   EXPECT_THROW(e.Check(), ff::Error);  // no --out

@@ -124,6 +124,10 @@ void FingerModelOptions::Check() const {
   FF_CHECK(fk_step_rad > 0 && fk_step_rad <= 5 * kDeg, "finger model: fk_step_rad must be in (0, 5] deg");
   FF_CHECK(laser_ray_step_rad > 0 && laser_ray_step_rad <= 2 * kDeg,
            "finger model: laser_ray_step_rad must be in (0, 2] deg");
+  FF_CHECK(dip_ratio_count >= 0 && dip_ratio_count <= 16, "finger model: dip_ratio_count must be in [0, 16]");
+  FF_CHECK(dip_ratio_count < 2 || (dip_ratio_step > 0 && std::isfinite(dip_ratio_step)),
+           "finger model: dip_ratio_step must be > 0");
+  FF_CHECK(std::isfinite(dip_ratio_min) && dip_ratio_min >= 0, "finger model: dip_ratio_min must be >= 0");
 }
 
 void IkOptions::Check() const {
@@ -139,6 +143,7 @@ void IkOptions::Check() const {
   FF_CHECK(end_depth_min > 0 && end_depth_max > end_depth_min, "ik: need 0 < end_depth_min < end_depth_max");
   FF_CHECK(lambda_curl >= 0 && std::isfinite(lambda_curl), "ik: lambda_curl must be >= 0");
   FF_CHECK(hidden_sigma_frac > 0 && std::isfinite(hidden_sigma_frac), "ik: hidden_sigma_frac must be > 0");
+  FF_CHECK(dip_free_min_pip_rad >= 0, "ik: dip_free_min_pip_rad must be >= 0");
 }
 
 std::array<double, 4> DigitAngles(int finger, double a, double b, double abd) {
@@ -200,6 +205,38 @@ bool FingerModel::LaserAt(double a, double b, Eigen::Vector3f& p) const {
   const Eigen::Vector3f& q = laser[(ia + (ta > 0.5)) * nb + ib + (tb > 0.5)];
   if (!q.allFinite()) return false;
   p = q;
+  return true;
+}
+
+bool FingerModel::LaserAtDip(double a, double b, double dip, Eigen::Vector3f& p) const {
+  if (laser_dip.empty() || b < 1e-3) return LaserAt(a, b, p);
+  const double fr = nr < 2 ? 0.0 : std::clamp((dip / b - r0) / dr, 0.0, nr - 1.0);
+  const int ir = std::min(static_cast<int>(fr), std::max(nr - 2, 0));
+  const double tr = fr - ir;
+  const double fa = std::clamp((a - a0) / da, 0.0, na - 1.0), fb = std::clamp((b - b0) / db, 0.0, nb - 1.0);
+  const int ia = std::min(static_cast<int>(fa), na - 2), ib = std::min(static_cast<int>(fb), nb - 2);
+  const double ta = fa - ia, tb = fb - ib;
+  // Bilinear in (a, b) on table ir (and ir + 1), linear in r; at a hit / miss boundary the nearest node.
+  auto at = [&](int r, Eigen::Vector3f& q) {
+    const Eigen::Vector3f* t = laser_dip.data() + static_cast<std::size_t>(r) * na * nb;
+    const Eigen::Vector3f &p00 = t[ia * nb + ib], &p01 = t[ia * nb + ib + 1];
+    const Eigen::Vector3f &p10 = t[(ia + 1) * nb + ib], &p11 = t[(ia + 1) * nb + ib + 1];
+    if (p00.allFinite() && p01.allFinite() && p10.allFinite() && p11.allFinite()) {
+      q = Lerp(Lerp(p00, p01, tb), Lerp(p10, p11, tb), ta);
+      return true;
+    }
+    q = t[(ia + (ta > 0.5)) * nb + ib + (tb > 0.5)];
+    return q.allFinite();
+  };
+  if (nr < 2 || tr == 0) return at(ir, p);
+  Eigen::Vector3f q0, q1;
+  const bool h0 = at(ir, q0), h1 = at(ir + 1, q1);
+  if (h0 && h1) {
+    p = Lerp(q0, q1, tr);
+    return true;
+  }
+  if (!(tr > 0.5 ? h1 : h0)) return false;
+  p = tr > 0.5 ? q1 : q0;
   return true;
 }
 
@@ -286,6 +323,22 @@ std::array<FingerModel, sim::kNumFingers> BuildFingerModels(const DigitsCalibrat
         m.end[k] = HighestSphere(spheres.begin(), spheres.end(), m.end_fy, m.end_cy).cast<float>();
       }
     });
+    if (!thumb && options.dip_ratio_count > 0) {
+      m.nr = options.dip_ratio_count;
+      m.r0 = options.dip_ratio_min;
+      m.dr = options.dip_ratio_step;
+      const int nab = m.na * m.nb;
+      m.laser_dip.assign(static_cast<std::size_t>(m.nr) * nab, Eigen::Vector3f::Constant(kNaN));
+      const double dip_min = limits[f][3][0], dip_max = limits[f][3][1];
+      ParallelForDynamic(0, m.nr * nab, 16, [&](int k) {
+        const int ir = k / nab, iab = k % nab;
+        const double a = m.a0 + (iab / m.nb) * m.da, b = m.b0 + (iab % m.nb) * m.db;
+        std::array<double, 4> angles = DigitAngles(f, a, b, 0);
+        angles[3] = std::clamp((m.r0 + ir * m.dr) * b, dip_min, dip_max);
+        Eigen::Vector3d c;
+        if (ModelLaserPoint(cal, f, angles, options.laser_ray_step_rad, c)) m.laser_dip[k] = c.cast<float>();
+      });
+    }
     const DigitGeometry rest = Geometry(cal, f, DigitAngles(f, 0, thumb ? kThumbFkAbductionRad : 0, 0));
     m.pivot = rest.pivot;
     // Abduction axis: hand z (palmar) rotated into the camera frame, signed so that +abd moves
@@ -480,7 +533,7 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
   }
   // Eq. 7.3-7.4: the model's laser intersection against the observed one.
   Eigen::Vector3f model_p;
-  const bool model_hit = m.LaserAt(a, b, model_p);
+  const bool model_hit = free_dip ? m.LaserAtDip(a, b, dip, model_p) : m.LaserAt(a, b, model_p);
   const bool obs_hit = laser_obs != nullptr && laser_obs->allFinite();
   // An observed laser point is never explained by a pose that misses the laser (that costs more
   // than the worst fit); a pose that meets the laser where none was seen costs miss_penalty.
@@ -577,6 +630,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
   }
   out.valid = true;
   // DIP free when the optimum explains a fingertip (its E_led is below the truncation).
+  bool tip_matched = false;
   if (o.fit_dip && !thumb && !tips.empty()) {
     const double e_led_cap = o.lambda_led * (o.led_outlier_px * o.led_outlier_px) / (o.sigma_led_px * o.sigma_led_px);
     IkOptions no_led = o;
@@ -587,7 +641,13 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
     const bool end_is_tip = m.end.empty() || !o.end_at_knuckle ||
                             (m.EndAt(out.a, out.b).head<3>() - m.TipAt(out.a, out.b).cast<double>()).norm() < 1e-3;
     const bool has_peak = std::any_of(tips.begin(), tips.end(), [](const Eigen::Vector3d& t) { return t.z() >= 0; });
-    if (out.energy - e_rest < 0.999 * e_led_cap && (end_is_tip || has_peak)) {
+    tip_matched = out.energy - e_rest < 0.999 * e_led_cap && (end_is_tip || has_peak);
+  }
+  // ... or when the laser meets a curled finger (its distal part: the laser model needs the DIP).
+  const bool curled = o.fit_dip && !thumb && laser_obs != nullptr && laser_obs->allFinite() &&
+                      out.b >= o.dip_free_min_pip_rad;
+  {
+    if (tip_matched || curled) {
       const sim::JointLimits& limits = sim::DefaultJointLimits();
       const double dip_min = limits[m.finger][3][0], dip_max = limits[m.finger][3][1];
       double a = out.a, b = out.b, abd = out.abd, dip = std::clamp(kDipPerPip * out.b, dip_min, dip_max);

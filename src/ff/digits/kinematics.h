@@ -8,7 +8,8 @@
 // unless named otherwise; the hand frame is hand.h's. Angles are radians.
 //
 // Parametrisation per digit (2 flexion parameters a, b plus MCP abduction):
-//   index..pinky: a = MCP flexion, b = PIP flexion, DIP = 0.84 b (Eq. 7.1's coupling of DIP);
+//   index..pinky: a = MCP flexion, b = PIP flexion, DIP = 0.84 b (Eq. 7.1's coupling of DIP;
+//                 IK frees it where a fingertip is matched or the finger is curled);
 //   thumb:        a = flexion shared by CMC flexion, MCP and IP (they move together in the named
 //                 postures), b = CMC abduction.
 // The FK model follows the natural-flex curve: fingers (a, b) = (0.54 s, s), thumb (s, 35 deg).
@@ -61,6 +62,13 @@ struct FingerModel {
   // digit) and the fingertip sphere centre, camera frame.
   std::vector<Eigen::Vector3f> laser;
   std::vector<Eigen::Vector3f> tip;
+  // Fingers: the laser centroid with DIP free, tabulated over (DIP / PIP ratio r, a, b) at
+  // zero abduction, r = r0 + ir dr (ir < nr), node (ir * na + ia) * nb + ib; empty for the thumb.
+  // The named postures' curled fingers have DIP / PIP 0.6, not 0.84: on a curled finger the laser
+  // meets the distal part, and the coupled table puts the point mm off (docs/digits.md).
+  std::vector<Eigen::Vector3f> laser_dip;
+  double r0 = 0, dr = 0;
+  int nr = 0;
   // Fingers: the end of the digit's silhouette seen from the wrist camera, the joint sphere
   // (PIP, DIP or fingertip: centre xyz, radius w) whose image reaches highest. A straight
   // finger ends at its fingertip, a curled one at a knuckle (PIP; DIP when half curled): what the region end of
@@ -90,6 +98,9 @@ struct FingerModel {
 
   /// Bilinear lookups at (a, b) (clamped to the grid). Laser returns false on a miss.
   bool LaserAt(double a, double b, Eigen::Vector3f& p) const;
+  /// The laser centroid with DIP free (fingers; linear in DIP / PIP between the tables, clamped to
+  /// their range; the coupled table where laser_dip is empty or b is near 0).
+  bool LaserAtDip(double a, double b, double dip, Eigen::Vector3f& p) const;
   Eigen::Vector3f TipAt(double a, double b) const;
   /// The fingertip centre with DIP free (fingers), zero abduction, camera frame.
   Eigen::Vector3d TipAtDip(double a, double b, double dip) const;
@@ -104,6 +115,10 @@ struct FingerModelOptions {
   double grid_step_rad = 2.5 * M_PI / 180.0;  // table resolution (bilinear in between)
   double fk_step_rad = 0.5 * M_PI / 180.0;    // FK curve sampling along s
   double laser_ray_step_rad = 0.4 * M_PI / 180.0;  // fan rays across a digit, radians apart
+  // DIP / PIP ratios of the DIP-free laser tables (FingerModel::laser_dip): dip_ratio_count nodes
+  // from dip_ratio_min, dip_ratio_step apart (0: no such tables, the coupled table serves).
+  double dip_ratio_min = 0.44, dip_ratio_step = 0.2;
+  int dip_ratio_count = 4;
   void Check() const;
 };
 
@@ -120,7 +135,7 @@ bool ModelLaserPoint(const DigitsCalibration& calibration, int finger, const std
 /// Result for one digit.
 struct DigitAngleEstimate {
   double a = 0, b = 0, abd = 0;  // parameters (see above)
-  bool dip_free = false;         // true: DIP was fitted (a fingertip was seen), else 0.84 b
+  bool dip_free = false;         // true: DIP was fitted (fingertip matched, or curled), else 0.84 b
   double dip = 0;                // the fitted DIP (when dip_free), radians
   bool valid = false;            // false: nothing observed, angles are the extended default
   double energy = 0;             // IK energy at the optimum (0 for FK)
@@ -163,6 +178,11 @@ struct IkOptions {
   // An end hidden behind another digit (SolveIk's hidden_end): E_led's sigma there is this
   // fraction of the interval it lies in (at least sigma_led_px).
   double hidden_sigma_frac = 0.25;
+  // DIP is also a free unknown (laser model over DIP / PIP: FingerModel::laser_dip) when the laser
+  // is seen and the coupled optimum's PIP is at least this (a curled finger, whose distal part the
+  // laser meets); the DIP prior (lambda_dip_prior) keeps it near the coupling where the data do
+  // not say. Infinity: only when a fingertip is matched (above).
+  double dip_free_min_pip_rad = 45.0 * M_PI / 180.0;
   void Check() const;
 };
 
@@ -185,8 +205,8 @@ DigitAngleEstimate SolveIk(const FingerModel& model, const Intrinsics& pinhole, 
                            const std::vector<Eigen::Vector3d>& tips, const DigitAngleEstimate* previous,
                            const IkOptions& options, const Eigen::Vector3d* hidden_end = nullptr);
 
-/// Energy of Eq. 7.5 at (a, b, abd) with DIP = 0.84 b, or (dip >= 0, fingers) with that DIP;
-/// exposed for tests.
+/// Energy of Eq. 7.5 at (a, b, abd) with DIP = 0.84 b, or (dip >= 0, fingers) with that DIP (the
+/// fingertip from the planar chain, the laser point from FingerModel::LaserAtDip); exposed for tests.
 double IkEnergy(const FingerModel& model, const Intrinsics& pinhole, const Eigen::Vector3d* laser_obs,
                 const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& options,
                 double dip = -1, const Eigen::Vector3d* hidden_end = nullptr);

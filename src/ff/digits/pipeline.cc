@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 #include "ff/core/error.h"
 #include "ff/sim/hand_sequence.h"
@@ -16,6 +17,7 @@ const std::vector<std::string>& GestureNames() {
 }
 
 void GestureOptions::Check() const {
+  FF_CHECK(std::isfinite(ik_weight) && ik_weight >= 0, "gestures: ik_weight must be >= 0, got ", ik_weight);
   FF_CHECK(pinch_closed_m >= 0 && pinch_open_m > pinch_closed_m,
            "gestures: need 0 <= pinch_closed_m < pinch_open_m");
 }
@@ -60,6 +62,22 @@ double FkFlexion(const DigitAngleEstimate& e, int digit) {
   if (!e.valid) return 0.0;  // no laser: FK reads it as extended
   return digit == sim::kThumb ? e.a : e.b;
 }
+
+// The IK pose's flexion angles in GestureFeatures' order (finger abduction carries no gesture)
+// and ClassifyGesture's weights for them.
+std::array<double, 16> FlexionAngles(const sim::HandPose& pose) {
+  std::array<double, 16> v{};
+  int i = 0;
+  for (int f = 0; f < sim::kNumFingers; ++f)
+    for (int a = 0; a < 4; ++a)
+      if (f == sim::kThumb || a != 1) v[i++] = pose.angles[f][a];
+  return v;
+}
+double AngleWeight(int i) {
+  if (i < 4) return 0.3;                 // thumb
+  const int a = (i - 4) % 3;             // fingers: MCP, PIP, DIP
+  return a == 1 ? 1.0 : (a == 0 ? 0.5 : 0.25);
+}
 }  // namespace
 
 GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
@@ -75,8 +93,64 @@ GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
       flex[f] = FkFlexion(SolveFk(models[f], hit ? &p : nullptr), f);
     }
     t.flexion.push_back(flex);
+    t.angles.push_back(FlexionAngles(pose));
   }
   return t;
+}
+
+int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk, const sim::HandPose& ik_pose,
+                          const GestureTemplates& templates, int previous, const GestureOptions& o) {
+  const std::size_t n = GestureNames().size();
+  FF_CHECK(templates.flexion.size() == n && templates.angles.size() == n,
+           "gestures: templates do not match GestureNames()");
+  constexpr int kDims = std::tuple_size<GestureFeatures>::value;
+  GestureFeatures x{}, w{};
+  const std::array<double, 16> ik = FlexionAngles(ik_pose);
+  for (int f = 0; f < sim::kNumFingers; ++f) {
+    x[f] = FkFlexion(fk[f], f);
+    w[f] = f == sim::kThumb ? 0.1 : 1.0;
+  }
+  for (int i = 0; i < 16; ++i) {
+    x[5 + i] = ik[i];
+    w[5 + i] = o.ik_weight * AngleWeight(i);
+  }
+  auto tmpl = [&](std::size_t k, int i) { return i < 5 ? templates.flexion[k][i] : templates.angles[k][i - 5]; };
+  double best = std::numeric_limits<double>::infinity();
+  int arg = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    double d = 0;
+    for (int i = 0; i < kDims; ++i) d += w[i] * (x[i] - tmpl(k, i)) * (x[i] - tmpl(k, i));
+    if (d < best) {
+      best = d;
+      arg = static_cast<int>(k);
+    }
+  }
+  if (!o.transition_aware || previous < 0 || previous >= static_cast<int>(n)) return arg;
+  // On the way from the previous gesture A to B: the nearest point of the segment A-B.
+  const std::size_t A = static_cast<std::size_t>(previous);
+  best = 0;
+  for (int i = 0; i < kDims; ++i) best += w[i] * (x[i] - tmpl(A, i)) * (x[i] - tmpl(A, i));
+  arg = previous;
+  for (std::size_t B = 0; B < n; ++B) {
+    if (B == A) continue;
+    double num = 0, den = 0;
+    for (int i = 0; i < kDims; ++i) {
+      const double ab = tmpl(B, i) - tmpl(A, i);
+      num += w[i] * (x[i] - tmpl(A, i)) * ab;
+      den += w[i] * ab * ab;
+    }
+    const double s = den > 0 ? std::clamp(num / den, 0.0, 1.0) : 0.0;
+    double d = 0;
+    for (int i = 0; i < kDims; ++i) {
+      const double p = tmpl(A, i) + s * (tmpl(B, i) - tmpl(A, i));
+      d += w[i] * (x[i] - p) * (x[i] - p);
+    }
+    if (d < best) {
+      best = d;
+      arg = s < 0.5 ? previous : static_cast<int>(B);
+    }
+  }
+  return arg;
 }
 
 std::string ClassifyGestureFromFk(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk,
@@ -188,7 +262,8 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
   r.joints = sim::ForwardKinematics(calibration_.shape, r.ik_pose);  // wrist frame
   r.ik_pose.world_from_hand = world_from_hand;
   r.fk_pose.world_from_hand = world_from_hand;
-  r.gesture = ClassifyGestureFromFk(r.fk, gestures_);
+  previous_gesture_ = ClassifyGestureOnPath(r.fk, r.ik_pose, gestures_, previous_gesture_, options_.gestures);
+  r.gesture = GestureNames()[static_cast<std::size_t>(previous_gesture_)];
   r.ik_pose.posture = r.gesture;
   r.pinch = PinchAmount(r.joints, options_.gestures);
   return r;

@@ -35,6 +35,15 @@ const std::vector<std::string>& GestureNames();  // open_palm, counting_two, poi
                                                  // grasp_small, grasp_large, pinching
 
 struct GestureOptions {
+  // The gesture is classified in a joint space: the per-digit FK flexion (weights of
+  // ClassifyGestureFromFk) and, times ik_weight, the IK pose's flexion angles (weights of
+  // ClassifyGesture); 0 = FK only.
+  double ik_weight = 1.0;
+  // Transition-aware: a frame is either at a template or on its way from the previous frame's
+  // gesture A to another template B (the nearest point of the segment A-B in that space; the
+  // label is A up to its middle, B beyond). A hand moving between two postures passes near a
+  // third one (open_palm -> pointing passes grasp_large), which a nearest-template rule reports.
+  bool transition_aware = true;
   // Pinch: 1 when the thumb and index tips touch, 0 beyond this gap, metres.
   double pinch_open_m = 0.06;
   double pinch_closed_m = 0.015;
@@ -51,7 +60,12 @@ std::string ClassifyGesture(const sim::HandPose& pose);
 /// space the bias cancels.
 struct GestureTemplates {
   std::vector<std::array<double, sim::kNumFingers>> flexion;  // per GestureNames() entry, radians
+  // The named postures' flexion angles in GestureFeatures' order (IK space), radians.
+  std::vector<std::array<double, 16>> angles;
 };
+/// A frame's point in the classification space of ClassifyGestureOnPath: 5 FK flexions, then
+/// the IK pose's 16 flexion angles (thumb CMC flexion, CMC abduction, MCP, IP; fingers MCP, PIP, DIP).
+using GestureFeatures = std::array<double, 21>;
 GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
                                        const std::array<FingerModel, sim::kNumFingers>& models,
                                        const FingerModelOptions& options);
@@ -59,6 +73,11 @@ GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
 /// sight, weighs little) to the per-digit FK estimates of one frame.
 std::string ClassifyGestureFromFk(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk,
                                   const GestureTemplates& templates);
+/// The gesture of one frame from its FK estimates and IK pose (GestureOptions: the joint space and
+/// the transition-aware rule). `previous` is the previous frame's result (an index into
+/// GestureNames(); < 0: none, then the nearest template). Returns an index into GestureNames().
+int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk, const sim::HandPose& ik_pose,
+                          const GestureTemplates& templates, int previous, const GestureOptions& options);
 /// Continuous pinch in [0, 1] from the thumb / index fingertip distance of the posed skeleton.
 double PinchAmount(const sim::HandJoints& joints, const GestureOptions& options);
 
@@ -84,7 +103,7 @@ struct DigitsResult {
   std::array<DigitAngleEstimate, kNumDigits> ik, fk;
   std::vector<Valley> valleys;
   Seams seams;
-  std::string gesture;  // from the FK estimates (ClassifyGestureFromFk)
+  std::string gesture;  // ClassifyGestureOnPath (FK estimates + IK pose, the previous frame's gesture)
   double pinch = 0;
   Eigen::Quaterniond world_from_forearm = Eigen::Quaterniond::Identity();
 };
@@ -97,7 +116,10 @@ class DigitsPipeline {
   /// Runs one cycle. Throws ff::Error when the frames do not match the calibrated size.
   const DigitsResult& Process(const sim::DigitsFrames& frames);
   /// Forgets the previous frame (no warm start for the next one).
-  void Reset() { have_previous_ = false; }
+  void Reset() {
+    have_previous_ = false;
+    previous_gesture_ = -1;
+  }
 
   const DigitsCalibration& calibration() const { return calibration_; }
   const std::array<FingerModel, kNumDigits>& models() const { return models_; }
@@ -121,6 +143,7 @@ class DigitsPipeline {
   std::array<std::vector<Eigen::Vector3d>, kNumDigits> digit_tips_;  // IK's candidates per digit
   DigitsResult result_;
   bool have_previous_ = false;
+  int previous_gesture_ = -1;
 };
 
 /// The hand pose of per-digit estimates (angles clamped to the joint limits).
