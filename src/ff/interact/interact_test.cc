@@ -388,6 +388,55 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
   }
 }
 
+TEST(Touch, PositionIsTheLowestPartOfThePatch) {
+  // A finger's patch slopes up from its pad: columns 30..36 at 8..14 mm over the plane at 1 m
+  // (1 cm per pixel). Its 20th-percentile distance is 9 mm, so a 3.5 mm band keeps columns
+  // 30..34 (mean column 32); the whole patch's mean is column 33.
+  const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
+  VertexMap fg(kSmall.width, kSmall.height);
+  fg.fill(Eigen::Vector3f::Zero());
+  Image<float> z(kSmall.width, kSmall.height, 0.0f);
+  ForegroundMask mask;
+  mask.labels = Image<int32_t>(kSmall.width, kSmall.height, -1);
+  for (int y = 20; y < 24; ++y)
+    for (int x = 30; x < 37; ++x) {
+      z(x, y) = 1.0f - 0.008f - 0.001f * static_cast<float>(x - 30);
+      fg(x, y) = bg.vertices(x, y) * z(x, y);
+      mask.labels(x, y) = 0;
+    }
+  mask.sizes = {28};
+  TouchOptions o;
+  o.min_contact_px = 4;
+  o.max_tip_area_m2 = 1;
+  o.min_tip_offset = 0;
+  o.position_band_m = 0.0035f;
+  TouchMap map;
+  ComputeTouchMap(fg, z, bg, o, map);
+  std::vector<input::TouchCandidate> c;
+  TouchScratch scratch;
+  ExtractTouchCandidates(map, z, mask, fg, kSmall, o, 2.0f, c, scratch);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_NEAR(c[0].height_m, 0.009f, 2e-4f);
+  EXPECT_NEAR(c[0].position.x(), (32 - kSmall.cx) / kSmall.fx, 1.5e-3f);
+  EXPECT_NEAR(c[0].position.z(), 1.0f, 1e-4f);
+  // Seen from the camera at the origin, the contact lies behind the rim, away from the camera
+  // along the plane: (2 / pi) x the fingertip radius.
+  const Eigen::Vector3f rim = c[0].position, camera(0, 0, 0);
+  ExtractTouchCandidates(map, z, mask, fg, kSmall, o, 2.0f, c, scratch, &camera);
+  ASSERT_EQ(c.size(), 1u);
+  const Eigen::Vector3f away = Eigen::Vector3f(rim.x(), rim.y(), 0).normalized();
+  const Eigen::Vector3f want = rim + (2 / 3.14159265f) * o.fingertip_radius_m * away;
+  EXPECT_LT((c[0].position - want).norm(), 1e-5f);
+  EXPECT_NEAR(c[0].position.z(), 1.0f, 1e-4f) << "on the surface";
+  o.fingertip_radius_m = 0;
+  ExtractTouchCandidates(map, z, mask, fg, kSmall, o, 2.0f, c, scratch, &camera);
+  EXPECT_LT((c[0].position - rim).norm(), 1e-6f);
+  o.position_band_m = -1;  // the whole patch
+  ExtractTouchCandidates(map, z, mask, fg, kSmall, o, 2.0f, c, scratch);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_NEAR(c[0].position.x(), (33 - kSmall.cx) / kSmall.fx, 1.5e-3f);
+}
+
 TEST(ForegroundVolume, AdaptiveWeightsFollowMotionAndAverageStillness) {
   ForegroundOptions o;
   o.resolution = 32;

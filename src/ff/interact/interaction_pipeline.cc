@@ -238,9 +238,11 @@ void InteractionPipeline::process(const Frame& frame, InteractionResult& result)
         fg_z(x, y) = use_volume ? foreground_.model_world().depth(x, y)
                                 : (fg_world_(x, y).isZero() ? 0.f : live(x, y).z());
     ComputeTouchMap(fgv, fg_z, model_, options_.touch, touch_map_, &volume_);
+    const Eigen::Vector3f camera_world = world_from_cam_.translation().cast<float>();
     ExtractTouchCandidates(touch_map_, fg_z, mask_, fg_world_, pyramid_.intrinsics[base],
                            options_.touch,
-                           static_cast<float>(1 << base), result.candidates, touch_scratch_);
+                           static_cast<float>(1 << base), result.candidates, touch_scratch_,
+                           &camera_world);
     result.touches = tracker_.Update(result.candidates, frame.timestamp);
   } else if (tracker_.active() > 0) {
     result.touches = tracker_.Flush(frame.timestamp);

@@ -79,6 +79,18 @@ struct TouchOptions {
   // (nearest_surface_halving).
   float touch_distance_m = 0.012f;
   float touch_percentile = 0.2f;
+  // A touch's position is the mean foot point of its patch's pixels within this of the patch's
+  // `touch_percentile` distance: the part of the finger nearest the surface (its pad). The
+  // whole patch reaches up the finger's sides to `contact_distance_m` and puts the mean behind
+  // the contact. Negative = the whole patch.
+  float position_band_m = 0.003f;
+  // Seen obliquely, a touching fingertip hides its contact: the foreground points nearest the
+  // surface (above the segmentation's grow gap, about one fingertip radius up) are the
+  // camera-facing half of the tip's rim, whose mean lies (2 / pi) x radius from the contact,
+  // toward the camera along the surface. The position is moved back by that much (an adult
+  // index fingertip: 8-10 mm radius). On the built-in set the uncorrected error was almost all
+  // that offset: 4.8-6.6 mm along the view, 0.7-1.1 mm across it. 0 = no correction.
+  float fingertip_radius_m = 0.009f;
   // Depth cameras put "flying pixels" between a silhouette and the surface behind it; a
   // foreground pixel enters the touch map only when at least `min_consistent_neighbours` of its
   // 4 neighbours are foreground within `neighbour_depth_m` of its depth (isolated flyers fail).

@@ -8,6 +8,10 @@
 
 namespace ff::interact {
 
+namespace {
+constexpr float kTwoOverPi = 0.63661977f;  // mean of cos over a half circle
+}  // namespace
+
 const char* TouchPixelName(TouchPixel kind) {
   switch (kind) {
     case TouchPixel::kTouch: return "touch";
@@ -178,7 +182,7 @@ void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
                             ImageView<const Eigen::Vector3f> foreground_world,
                             const Intrinsics& intrinsics, const TouchOptions& options,
                             float pixel_scale, std::vector<input::TouchCandidate>& candidates,
-                            TouchScratch& s) {
+                            TouchScratch& s, const Eigen::Vector3f* camera_world) {
   Image<int32_t>& labels = s.labels;
   LabelComponents(map.touch, depth, options.max_depth_jump_m, labels, s.sizes, s.components);
   const int w = labels.width(), h = labels.height();
@@ -229,8 +233,16 @@ void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
     double area = 0;
     Eigen::Vector3d around = Eigen::Vector3d::Zero();
     int n_around = 0;
+    const bool banded = options.position_band_m >= 0;
+    const float band = low + options.position_band_m;
+    Eigen::Vector3d pad = Eigen::Vector3d::Zero();
+    int n_pad = 0;
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
+        if (banded && labels(x, y) == static_cast<int32_t>(c) && map.distance(x, y) <= band) {
+          pad += map.surface_point(x, y).cast<double>();
+          ++n_pad;
+        }
         if (have_fg ? foreground.labels(x, y) != a.component : foreground_world(x, y).isZero())
           continue;
         const Eigen::Vector3f& f = foreground_world(x, y);
@@ -250,9 +262,19 @@ void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
       continue;
     }
     input::TouchCandidate t;
-    t.position = (a.p / s.sizes[c]).cast<float>();
+    // n_pad >= 1: the patch's pixel at its percentile distance is in the band.
+    t.position = (banded && n_pad > 0 ? pad / n_pad : a.p / s.sizes[c]).cast<float>();
     t.normal = a.n.norm() > 0 ? Eigen::Vector3f(a.n.normalized().cast<float>())
                               : Eigen::Vector3f::UnitZ();
+    if (camera_world != nullptr && options.fingertip_radius_m > 0) {
+      // The seen points nearest the surface are the camera-facing half of the fingertip's rim;
+      // the contact lies under the tip, behind them along the surface (see TouchOptions).
+      const Eigen::Vector3f ray = t.position - *camera_world;
+      const Eigen::Vector3f along = ray - ray.dot(t.normal) * t.normal;
+      const float len = along.norm();
+      if (len > 1e-6f * ray.norm())
+        t.position += (kTwoOverPi * options.fingertip_radius_m / len) * along;
+    }
     t.height_m = low;
     // Pixel centres map to full resolution as (x + 0.5) * scale - 0.5.
     t.pixel = (((a.px / s.sizes[c]).array() + 0.5).cast<float>() * pixel_scale - 0.5f).matrix();

@@ -105,12 +105,14 @@ bool VolumeSurfaceDistance(const fusion::TsdfVolume& volume, const Eigen::Vector
 /// touch_distance_m: the mean surface point (foot point) and normal of the patch, its pixel
 /// centroid scaled by `pixel_scale` (to full resolution), and that distance as height_m.
 /// `foreground` (labels) and `foreground_world` (world points) give the components; without
-/// labels every foreground point counts as the patch's component.
+/// labels every foreground point counts as the patch's component. With `camera_world` (the
+/// camera centre, world frame) the position is moved from the seen rim to the contact under the
+/// fingertip (TouchOptions::fingertip_radius_m); without it, it stays the patch's foot point.
 void ExtractTouchCandidates(const TouchMap& map, ImageView<const float> depth,
                             const ForegroundMask& foreground,
                             ImageView<const Eigen::Vector3f> foreground_world,
                             const Intrinsics& intrinsics, const TouchOptions& options,
                             float pixel_scale, std::vector<input::TouchCandidate>& candidates,
-                            TouchScratch& scratch);
+                            TouchScratch& scratch, const Eigen::Vector3f* camera_world = nullptr);
 
 }  // namespace ff::interact

@@ -297,6 +297,7 @@ SequenceStats RunSequence(const TouchSequence& seq, const TouchEvalOptions& opti
                      {"no_component", td.no_component}, {"too_wide", td.too_wide},
                      {"centred", td.centred}};
     if (touching && r.segmenting) fj["tip_pixels"] = TipPixelKinds(pipeline, gt_point);
+    if (touching) fj["gt_point_m"] = {gt_point.x(), gt_point.y(), gt_point.z()};
     frames_json.push_back(fj);
     if (options.overlay_every > 0 && (n - 1) % options.overlay_every == 0) {
       RenderInteractionOverlay(pipeline, r, overlay);
