@@ -339,6 +339,27 @@ TEST(Touch, SteepSurfacesAreMeasuredInTheVolume) {
   EXPECT_EQ(map.reason(u, v), static_cast<uint8_t>(TouchPixel::kNoBackground));
 }
 
+// A foreground patch over the plane model `bg` at 1 m: pixels [x0, x1) x [y0, y1), column x
+// `height(x)` metres in front of the plane, one foreground component.
+struct PatchOverPlane {
+  VertexMap fg;
+  Image<float> z;
+  ForegroundMask mask;
+  template <typename Height>
+  PatchOverPlane(const fusion::ModelMaps& bg, int x0, int x1, int y0, int y1, Height height)
+      : fg(kSmall.width, kSmall.height), z(kSmall.width, kSmall.height, 0.0f) {
+    fg.fill(Eigen::Vector3f::Zero());
+    mask.labels = Image<int32_t>(kSmall.width, kSmall.height, -1);
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) {
+        z(x, y) = 1.0f - height(x);
+        fg(x, y) = bg.vertices(x, y) * z(x, y);
+        mask.labels(x, y) = 0;
+      }
+    mask.sizes = {(x1 - x0) * (y1 - y0)};
+  }
+};
+
 TEST(Touch, ContactPatchesBecomeCandidates) {
   const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
   TouchOptions o;
@@ -348,18 +369,10 @@ TEST(Touch, ContactPatchesBecomeCandidates) {
   // 3 mm: touches; 11 mm: in the touch map (contact distance 12 mm) but too far to touch; 2 cm:
   // not in the touch map.
   for (float height : {0.003f, 0.011f, 0.02f}) {
-    VertexMap fg(kSmall.width, kSmall.height);
-    fg.fill(Eigen::Vector3f::Zero());
-    Image<float> z(kSmall.width, kSmall.height, 0.0f);
-    ForegroundMask mask;
-    mask.labels = Image<int32_t>(kSmall.width, kSmall.height, -1);
-    for (int y = 20; y < 26; ++y)
-      for (int x = 30; x < 36; ++x) {
-        z(x, y) = 1.0f - height;
-        fg(x, y) = bg.vertices(x, y) * (z(x, y) / 1.0f);
-        mask.labels(x, y) = 0;
-      }
-    mask.sizes = {36};
+    const PatchOverPlane patch(bg, 30, 36, 20, 26, [&](int) { return height; });
+    const VertexMap& fg = patch.fg;
+    const Image<float>& z = patch.z;
+    const ForegroundMask& mask = patch.mask;
     TouchMap map;
     ComputeTouchMap(fg, z, bg, o, map);
     std::vector<input::TouchCandidate> c;
@@ -393,18 +406,11 @@ TEST(Touch, PositionIsTheLowestPartOfThePatch) {
   // (1 cm per pixel). Its 20th-percentile distance is 9 mm, so a 3.5 mm band keeps columns
   // 30..34 (mean column 32); the whole patch's mean is column 33.
   const fusion::ModelMaps bg = PlaneModel(kSmall, 1.0f);
-  VertexMap fg(kSmall.width, kSmall.height);
-  fg.fill(Eigen::Vector3f::Zero());
-  Image<float> z(kSmall.width, kSmall.height, 0.0f);
-  ForegroundMask mask;
-  mask.labels = Image<int32_t>(kSmall.width, kSmall.height, -1);
-  for (int y = 20; y < 24; ++y)
-    for (int x = 30; x < 37; ++x) {
-      z(x, y) = 1.0f - 0.008f - 0.001f * static_cast<float>(x - 30);
-      fg(x, y) = bg.vertices(x, y) * z(x, y);
-      mask.labels(x, y) = 0;
-    }
-  mask.sizes = {28};
+  const PatchOverPlane patch(bg, 30, 37, 20, 24,
+                             [](int x) { return 0.008f + 0.001f * static_cast<float>(x - 30); });
+  const VertexMap& fg = patch.fg;
+  const Image<float>& z = patch.z;
+  const ForegroundMask& mask = patch.mask;
   TouchOptions o;
   o.min_contact_px = 4;
   o.max_tip_area_m2 = 1;
