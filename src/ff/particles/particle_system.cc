@@ -348,6 +348,16 @@ inline uint32_t InCut8(const float* SX, const float* SY, const float* SZ, uint32
   const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
   return static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, vc, _CMP_LT_OQ))) & valid;
 }
+
+// Clears the lanes of `keep` whose slots j + lane are marked in `skip` (none when null).
+inline uint32_t DropSkipped(uint32_t keep, const uint8_t* skip, uint32_t j) {
+  if (skip)
+    for (uint32_t t = keep; t != 0; t &= t - 1) {
+      const int l = __builtin_ctz(t);
+      if (skip[j + l]) keep &= ~(1u << l);
+    }
+  return keep;
+}
 #endif
 
 // Appends to out, from `count` on and in slot order, every slot j in [b, e) of the set (SX, SY,
@@ -364,11 +374,7 @@ inline void FilterRun(const float* SX, const float* SY, const float* SZ, uint32_
   for (uint32_t j = b; j < e; j += 8) {
     uint32_t keep = InCut8(SX, SY, SZ, j, e, vx, vy, vz, vc, lane);
     if (self - j < 8) keep &= ~(1u << (self - j));
-    if (skip)
-      for (uint32_t t = keep; t != 0; t &= t - 1) {
-        const int l = __builtin_ctz(t);
-        if (skip[j + l]) keep &= ~(1u << l);
-      }
+    keep = DropSkipped(keep, skip, j);
     const __m256i slots = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(j)), lane);
     const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kPack.lanes[keep]));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + std::min(count, limit)),
@@ -401,11 +407,7 @@ inline void FilterRunSplit(const float* SX, const float* SY, const float* SZ, ui
   const __m256i vself = _mm256_set1_epi32(static_cast<int>(self));
   for (uint32_t j = b; j < e; j += 8) {
     uint32_t keep = InCut8(SX, SY, SZ, j, e, vx, vy, vz, vc, lane);
-    if (skip)
-      for (uint32_t t = keep; t != 0; t &= t - 1) {
-        const int l = __builtin_ctz(t);
-        if (skip[j + l]) keep &= ~(1u << l);
-      }
+    keep = DropSkipped(keep, skip, j);
     const __m256i slots = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(j)), lane);
     const uint32_t above = static_cast<uint32_t>(
         _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(slots, vself))));
