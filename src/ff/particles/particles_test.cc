@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 #include <set>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -679,20 +680,19 @@ TEST(SoftSolver, CarriedImpulsesHoldAStackThroughRebuilds) {
   EXPECT_LT(worst, 2e-4f) << "the stack moved through the rebuilds";
 }
 
-// Two clusters colliding in free space with the lists rebuilt as they move (impulses carried
-// over each rebuild): momentum stays what it was.
-TEST(SoftSolver, ClusterCollisionConservesMomentum) {
-  ParticleOptions o = FreeSpace(ContactSolver::kSoft);
-  o.sleep_speed_mps = 0;
-  ParticleSystem sys(o);
+// Two 4x4x4 clusters (lattice spacing `spacing` radii) thrown at each other in free space: ids
+// 0-63 at +0.5 m/s in x, ids 64-127 at -0.3 m/s and slightly offset in y. Steps 20 times,
+// checking after each step that the momentum is what it was, and that the lists were rebuilt
+// as the clusters passed through each other; returns the two clusters' mean x velocities.
+std::pair<double, double> CollideClusters(ParticleSystem& sys, float spacing) {
   std::vector<Vector3f> p, v;
-  const float r = o.radius_m;
+  const float r = sys.options().radius_m;
   for (int side = 0; side < 2; ++side)
     for (int i = 0; i < 4; ++i)
       for (int j = 0; j < 4; ++j)
         for (int k = 0; k < 4; ++k) {
-          p.emplace_back((side ? 0.03f : -0.12f) + i * 2.05f * r, j * 2.05f * r + side * 0.007f,
-                         k * 2.05f * r);
+          p.emplace_back((side ? 0.03f : -0.12f) + i * spacing * r,
+                         j * spacing * r + side * 0.007f, k * spacing * r);
           v.emplace_back(side ? -0.3f : 0.5f, side ? 0.02f : 0.0f, 0.0f);
         }
   sys.AddDynamic(p, v);
@@ -700,14 +700,23 @@ TEST(SoftSolver, ClusterCollisionConservesMomentum) {
   const int64_t rebuilds = sys.neighbour_rebuilds();
   for (int s = 0; s < 20; ++s) {
     sys.Step();
-    ASSERT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
+    EXPECT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
   }
   EXPECT_GT(sys.neighbour_rebuilds() - rebuilds, 10);
-  // They met: the clusters' mean x velocities are no longer the ones they came in with.
-  double mean0 = 0;
+  double mean0 = 0, mean1 = 0;
   for (int n = 0; n < sys.num_dynamic(); ++n)
-    if (sys.ids()[n] < 64) mean0 += sys.velocity(n).x() / 64;
-  EXPECT_LT(mean0, 0.3);
+    (sys.ids()[n] < 64 ? mean0 : mean1) += sys.velocity(n).x() / 64;
+  return {mean0, mean1};
+}
+
+// Two clusters colliding in free space with the lists rebuilt as they move (impulses carried
+// over each rebuild): momentum stays what it was.
+TEST(SoftSolver, ClusterCollisionConservesMomentum) {
+  ParticleOptions o = FreeSpace(ContactSolver::kSoft);
+  o.sleep_speed_mps = 0;
+  ParticleSystem sys(o);
+  // They met: the first cluster no longer moves as it came in.
+  EXPECT_LT(CollideClusters(sys, 2.05f).first, 0.3);
 }
 
 // The explicit sub-step evaluates each dynamic pair once (by the lower slot, which hands the
@@ -717,27 +726,7 @@ TEST(Particles, ClusterCollisionConservesMomentumWithHalfLists) {
   ParticleOptions o = FreeSpace();
   o.sleep_speed_mps = 0;
   ParticleSystem sys(o);
-  std::vector<Vector3f> p, v;
-  const float r = o.radius_m;
-  for (int side = 0; side < 2; ++side)
-    for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j)
-        for (int k = 0; k < 4; ++k) {
-          p.emplace_back((side ? 0.03f : -0.12f) + i * 2.02f * r, j * 2.02f * r + side * 0.007f,
-                         k * 2.02f * r);
-          v.emplace_back(side ? -0.3f : 0.5f, side ? 0.02f : 0.0f, 0.0f);
-        }
-  sys.AddDynamic(p, v);
-  const Eigen::Vector3d p0 = sys.Stats().momentum;
-  const int64_t rebuilds = sys.neighbour_rebuilds();
-  for (int s = 0; s < 20; ++s) {
-    sys.Step();
-    ASSERT_LT((sys.Stats().momentum - p0).norm(), 1e-4) << "step " << s;
-  }
-  EXPECT_GT(sys.neighbour_rebuilds() - rebuilds, 10);
-  double mean0 = 0, mean1 = 0;
-  for (int n = 0; n < sys.num_dynamic(); ++n)
-    (sys.ids()[n] < 64 ? mean0 : mean1) += sys.velocity(n).x() / 64;
+  const auto [mean0, mean1] = CollideClusters(sys, 2.02f);
   EXPECT_LT(mean0, 0.3);   // the first cluster was slowed ...
   EXPECT_GT(mean1, -0.2);  // ... and the second one pushed back by the same pairs
 }
