@@ -134,6 +134,10 @@ void IrStereoOptions::Check() const {
   FF_CHECK(right_rotation_rad.allFinite() && right_rotation_rad.norm() < 0.2,
            "IrStereoOptions: right_rotation_rad must be finite and below 0.2 rad");
   FF_CHECK(supersampling >= 1 && supersampling <= 8, "IrStereoOptions: supersampling in 1..8");
+  FF_CHECK(edge_supersampling >= 0 && edge_supersampling <= 16,
+           "IrStereoOptions: edge_supersampling in 0..16 (0 = off)");
+  FF_CHECK(std::isfinite(edge_threshold) && edge_threshold >= 0,
+           "IrStereoOptions: edge_threshold must be >= 0 grey levels");
   FF_CHECK(std::isfinite(retro_gain) && retro_gain >= 0,
            "IrStereoOptions: retro_gain must be >= 0");
   FF_CHECK(std::isfinite(retro_falloff) && retro_falloff >= 0,
@@ -178,7 +182,49 @@ IrStereoRig::IrStereoRig(const IrStereoOptions& options) : options_(options) {
             Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), 1.f);
       }
     });
+    if (options_.edge_supersampling == 0) continue;
+    std::vector<Vector3f>& corners = corners_[cam];
+    corners.resize(static_cast<size_t>(w + 1) * (h + 1));
+    ParallelFor(0, h + 1, [&](int j) {
+      for (int i = 0; i <= w; ++i) {
+        const Vector2d xy = K.Undistort(Vector2d((i - 0.5 - K.cx) / K.fx, (j - 0.5 - K.cy) / K.fy));
+        corners[static_cast<size_t>(j) * (w + 1) + i] =
+            Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), 1.f);
+      }
+    });
   }
+  if (options_.edge_supersampling > 0) edge_pattern_ = EdgeSamplePattern(options_.edge_supersampling);
+}
+
+std::vector<Eigen::Vector2f> EdgeSamplePattern(int n) {
+  FF_CHECK(n >= 1 && n <= 16, "EdgeSamplePattern: n must be in 1..16");
+  // Canonical arrangement: sample (i, j) of the n x n cells sits in sub-column j of column i and
+  // sub-row i of row j. Shuffling the sub-columns among the samples of each column (and the
+  // sub-rows among those of each row) keeps both properties and breaks the arrangement's
+  // alignment along one slanted direction.
+  auto permutation = [n](uint64_t key) {
+    std::vector<int> p(n);
+    for (int k = 0; k < n; ++k) p[k] = k;
+    for (int k = n - 1; k > 0; --k) {
+      const int r = static_cast<int>(Mix(key * 977 + static_cast<uint64_t>(k)) % (k + 1));
+      std::swap(p[k], p[r]);
+    }
+    return p;
+  };
+  std::vector<std::vector<int>> sub_x(n), sub_y(n);
+  for (int k = 0; k < n; ++k) {
+    sub_x[k] = permutation(2 * static_cast<uint64_t>(k) + 1);
+    sub_y[k] = permutation(2 * static_cast<uint64_t>(k) + 2);
+  }
+  std::vector<Eigen::Vector2f> pattern;
+  pattern.reserve(static_cast<size_t>(n) * n);
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i < n; ++i) {
+      pattern.emplace_back(static_cast<float>((i + (sub_x[i][j] + 0.5) / n) / n),
+                           static_cast<float>((j + (sub_y[j][i] + 0.5) / n) / n));
+    }
+  }
+  return pattern;
 }
 
 void IrStereoRig::Render(const SceneTracer& tracer, const Rigid3d& world_from_left,
@@ -200,6 +246,53 @@ void IrStereoRig::RenderCamera(const SceneTracer& tracer, const Rigid3d& world_f
   const float diffuse_gain = static_cast<float>(options_.diffuse_gain);
   const float skin = static_cast<float>(options_.skin_ir_reflectance);
   const float inv_samples = 1.f / static_cast<float>(s * s);
+  const bool adaptive = options_.edge_supersampling > 0;
+
+  // Radiance of lane i of a traced packet (0 on a miss); `id` receives what it hit (kMiss: none).
+  constexpr uint32_t kMiss = 0xFFFFFFFFu;
+  auto shade = [&](const RayPacket16& packet, const HitPacket16& hits, int i, HitInfo& info,
+                   uint32_t& id) {
+    Vector3f normal;
+    id = kMiss;
+    if (!tracer.Decode(hits, i, info, normal)) return 0.f;
+    id = info.object_id;
+    const Vector3f d(packet.dx[i], packet.dy[i], packet.dz[i]);
+    const float len = d.norm();
+    const float dist = hits.t[i] * len;
+    const float cos_in = std::abs(normal.dot(d)) / (len * std::max(normal.norm(), 1e-12f));
+    const float inv_d2 = 1.f / std::max(dist * dist, 1e-6f);
+    if (info.material && info.material->retro_reflective) {
+      return retro_gain * std::pow(cos_in, retro_falloff) * inv_d2;
+    }
+    const float reflectance = info.material ? info.material->ir_reflectance : skin;
+    return diffuse_gain * reflectance * cos_in * inv_d2;
+  };
+  auto set_lane = [&](RayPacket16& packet, int i, const Vector3f& ray) {
+    const Vector3f d = R * ray;
+    packet.valid[i] = -1;
+    packet.ox[i] = o.x();
+    packet.oy[i] = o.y();
+    packet.oz[i] = o.z();
+    packet.dx[i] = d.x();
+    packet.dy[i] = d.y();
+    packet.dz[i] = d.z();
+    packet.tnear[i] = 0.f;
+    packet.tfar[i] = std::numeric_limits<float>::infinity();
+  };
+
+  // Every subsample's radiance and what it hit (kept per thread between calls: no allocation
+  // per frame once the first frame has sized them).
+  const int ws = w * s, hs = h * s;
+  // (Named through references: inside the parallel loops a thread_local's own name would be
+  // the worker thread's copy.)
+  static thread_local std::vector<float> thread_sample_value;
+  static thread_local std::vector<uint32_t> thread_sample_id;
+  std::vector<float>& sample_value = thread_sample_value;
+  std::vector<uint32_t>& sample_id = thread_sample_id;
+  if (adaptive) {
+    sample_value.resize(static_cast<size_t>(ws) * hs);
+    sample_id.resize(static_cast<size_t>(ws) * hs);
+  }
 
   // Radiance per pixel: the mean over its s x s subsamples.
   Image<float> radiance(w, h, 0.f);
@@ -209,43 +302,81 @@ void IrStereoRig::RenderCamera(const SceneTracer& tracer, const Rigid3d& world_f
     HitInfo info;
     float* row = radiance.row(y);
     for (int sy = 0; sy < s; ++sy) {
-      const Vector3f* ray_row = rays.data() + static_cast<size_t>(y * s + sy) * w * s;
-      const int n = w * s;
-      for (int x0 = 0; x0 < n; x0 += 16) {
+      const size_t row0 = static_cast<size_t>(y * s + sy) * ws;
+      const Vector3f* ray_row = rays.data() + row0;
+      for (int x0 = 0; x0 < ws; x0 += 16) {
         for (int i = 0; i < 16; ++i) {
-          const int xs = std::min(x0 + i, n - 1);
-          packet.valid[i] = x0 + i < n ? -1 : 0;
-          const Vector3f d = R * ray_row[xs];
-          packet.ox[i] = o.x();
-          packet.oy[i] = o.y();
-          packet.oz[i] = o.z();
-          packet.dx[i] = d.x();
-          packet.dy[i] = d.y();
-          packet.dz[i] = d.z();
-          packet.tnear[i] = 0.f;
-          packet.tfar[i] = std::numeric_limits<float>::infinity();
+          set_lane(packet, i, ray_row[std::min(x0 + i, ws - 1)]);
+          packet.valid[i] = x0 + i < ws ? -1 : 0;
         }
         tracer.Intersect16(packet, hits);
-        for (int i = 0; i < 16 && x0 + i < n; ++i) {
-          Vector3f normal;
-          if (!tracer.Decode(hits, i, info, normal)) continue;
-          const Vector3f d(packet.dx[i], packet.dy[i], packet.dz[i]);
-          const float len = d.norm();
-          const float dist = hits.t[i] * len;
-          const float cos_in = std::abs(normal.dot(d)) / (len * std::max(normal.norm(), 1e-12f));
-          const float inv_d2 = 1.f / std::max(dist * dist, 1e-6f);
-          float value;
-          if (info.material && info.material->retro_reflective) {
-            value = retro_gain * std::pow(cos_in, retro_falloff) * inv_d2;
-          } else {
-            const float reflectance = info.material ? info.material->ir_reflectance : skin;
-            value = diffuse_gain * reflectance * cos_in * inv_d2;
-          }
+        for (int i = 0; i < 16 && x0 + i < ws; ++i) {
+          uint32_t id;
+          const float value = shade(packet, hits, i, info, id);
           row[(x0 + i) / s] += value * inv_samples;
+          if (adaptive) {
+            sample_value[row0 + x0 + i] = value;
+            sample_id[row0 + x0 + i] = id;
+          }
         }
       }
     }
   });
+
+  if (adaptive) {
+    // Pixels at an edge: their subsamples and the adjacent ones of their neighbours (the ring
+    // one subsample wide around the pixel's block) do not all agree. Those are traced again with
+    // the edge pattern, its rays interpolated between the pixel's corner rays.
+    const float threshold = static_cast<float>(options_.edge_threshold);
+    const std::vector<Vector3f>& corners = corners_[camera];
+    const float inv_fine = 1.f / static_cast<float>(edge_pattern_.size());
+    ParallelFor(0, h, [&](int y) {
+      RayPacket16 packet;
+      HitPacket16 hits;
+      HitInfo info;
+      int lane_x[16];
+      int lanes = 0;
+      float* row = radiance.row(y);
+      auto flush = [&] {
+        for (int i = lanes; i < 16; ++i) packet.valid[i] = 0;
+        tracer.Intersect16(packet, hits);
+        for (int i = 0; i < lanes; ++i) {
+          uint32_t id;
+          row[lane_x[i]] += shade(packet, hits, i, info, id) * inv_fine;
+        }
+        lanes = 0;
+      };
+      const int ys0 = std::max(0, y * s - 1), ys1 = std::min(hs - 1, y * s + s);
+      for (int x = 0; x < w; ++x) {
+        const int xs0 = std::max(0, x * s - 1), xs1 = std::min(ws - 1, x * s + s);
+        const uint32_t id0 = sample_id[static_cast<size_t>(ys0) * ws + xs0];
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        bool edge = false;
+        for (int ys = ys0; ys <= ys1 && !edge; ++ys) {
+          const size_t r = static_cast<size_t>(ys) * ws;
+          for (int xs = xs0; xs <= xs1; ++xs) {
+            const float v = sample_value[r + xs];
+            lo = std::min(lo, v);
+            hi = std::max(hi, v);
+            if (sample_id[r + xs] != id0) edge = true;
+          }
+        }
+        if (!edge && hi - lo <= threshold) continue;
+        row[x] = 0;
+        const Vector3f& c00 = corners[static_cast<size_t>(y) * (w + 1) + x];
+        const Vector3f& c10 = corners[static_cast<size_t>(y) * (w + 1) + x + 1];
+        const Vector3f& c01 = corners[static_cast<size_t>(y + 1) * (w + 1) + x];
+        const Vector3f& c11 = corners[static_cast<size_t>(y + 1) * (w + 1) + x + 1];
+        for (const Eigen::Vector2f& p : edge_pattern_) {
+          const Vector3f top = c00 + p.x() * (c10 - c00), bottom = c01 + p.x() * (c11 - c01);
+          set_lane(packet, lanes, top + p.y() * (bottom - top));
+          lane_x[lanes] = x;
+          if (++lanes == 16) flush();
+        }
+      }
+      if (lanes > 0) flush();
+    });
+  }
 
   if (options_.blur_sigma_px > 0) GaussianBlur(options_.blur_sigma_px, radiance);
   out.resize(w, h);

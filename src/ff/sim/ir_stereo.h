@@ -10,9 +10,12 @@
 //   diffuse (skin,    I = diffuse_gain * ir_reflectance * cos(incidence) / d^2
 //   pens, table)
 // with d the distance in metres. The image is rendered with supersampling x supersampling rays
-// per pixel (so silhouette edges carry sub-pixel information), blurred by a Gaussian (optics),
-// given Gaussian read noise (a hash of seed, frame and pixel: deterministic), and quantised to
-// 8 bits with saturation.
+// per pixel (so silhouette edges carry sub-pixel information); where a pixel's rays, or the
+// nearest rays of its neighbours, hit different objects or differ in radiance, the pixel is
+// traced again with a finer pattern (adaptive supersampling: a real sensor integrates its
+// pixel's whole area, and the 2 x 2 rays alone put an edge's coverage on quarter steps), then
+// blurred by a Gaussian (optics), given Gaussian read noise (a hash of seed, frame and pixel:
+// deterministic), and quantised to 8 bits with saturation.
 //
 // Frames: the left camera is the rig frame; the right camera sits at +baseline_m along the
 // left camera's x axis (plus a small, known mounting rotation that calibration must find).
@@ -47,6 +50,14 @@ struct IrStereoOptions {
   // so rectification has to correct it.
   Eigen::Vector3d right_rotation_rad{0.003, -0.004, 0.002};
   int supersampling = 2;             // rays per pixel along each axis (2 = 4 rays per pixel)
+  // Adaptive supersampling at edges: a pixel whose supersampling^2 rays, or the adjacent rays of
+  // its 8 neighbours, hit different objects (or nothing), or differ in radiance by more than
+  // edge_threshold grey levels, takes the mean of edge_supersampling^2 rays in a multi-jittered
+  // pattern instead (EdgeSamplePattern: every ray in its own one of edge_supersampling^2
+  // columns and rows, so an axis-parallel edge's covered area is exact to 1 / (2 n^2)).
+  // 0 = off (every pixel the mean of its supersampling^2 rays).
+  int edge_supersampling = 6;
+  double edge_threshold = 4;  // grey levels (before blur and noise)
   double retro_gain = 150;           // retro-reflective brightness at 1 m, head-on (grey levels)
   double retro_falloff = 2.0;        // exponent of cos(entrance angle) for retro sheeting
   double diffuse_gain = 14;          // diffuse brightness at 1 m for reflectance 1 (grey levels)
@@ -91,7 +102,20 @@ class IrStereoRig {
   // Ray directions (camera frame, z = 1) of every subsample, per camera, row-major over the
   // supersampled grid.
   std::vector<Eigen::Vector3f> rays_[2];
+  // Ray directions at the pixel corners ((width + 1) x (height + 1), corner (i, j) at pixel
+  // coordinates (i - 0.5, j - 0.5)), per camera: the edge pattern's rays are interpolated
+  // bilinearly between them (the distortion is smooth: by its second derivative at most
+  // ~1e-4 px off at this rig's image corners; an estimate, not measured).
+  std::vector<Eigen::Vector3f> corners_[2];
+  // EdgeSamplePattern(edge_supersampling).
+  std::vector<Eigen::Vector2f> edge_pattern_;
 };
+
+/// The multi-jittered pattern of n x n sample positions in the unit pixel square [0, 1)^2 that
+/// adaptive supersampling traces at edges (Chiu, Shirley and Wang 1994, without jitter): one
+/// sample per cell of the n x n grid and, at the same time, one per column and one per row of
+/// the n^2 x n^2 grid, the sub-strata shuffled by a fixed hash (deterministic). n in 1..16.
+std::vector<Eigen::Vector2f> EdgeSamplePattern(int n);
 
 // ---------------------------------------------------------------------------------------------
 // Scenes.
