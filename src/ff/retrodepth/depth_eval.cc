@@ -248,7 +248,10 @@ DepthEvalResult EvaluateContourDepth(const DepthEvalOptions& options) {
   options.Check();
   DepthEvalResult result;
   const sim::IrStereoRig rig(options.sensor);
-  result.calibration = CalibrateSimulatedRig(rig, options.board);
+  result.calibration = options.exact_calibration
+                           ? RectifyStereo(rig.left_intrinsics(), rig.right_intrinsics(),
+                                           rig.left_from_right().inverse())
+                           : CalibrateSimulatedRig(rig, options.board);
   const StereoCalibration& calib = result.calibration;
   const StereoRectifier rectifier(calib);
   RetroDepth retro(calib.rectified, calib.baseline_m, options.pipeline);

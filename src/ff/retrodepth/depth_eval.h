@@ -36,6 +36,9 @@ struct DepthEvalOptions {
   uint64_t seed = 11;
   sim::IrStereoOptions sensor;
   CheckerboardOptions board;
+  // Diagnostics: EvaluateContourDepth with the rig's exact calibration (RectifyStereo of the
+  // simulator's true intrinsics and extrinsics) instead of the checkerboard estimate.
+  bool exact_calibration = false;
   RetroDepthOptions pipeline;
   // Hand state / handedness (hand_classifier.h), scored by RunRetroDepthEval; its placement's
   // rig_height_m and hand_distance_m are taken from the fields above.

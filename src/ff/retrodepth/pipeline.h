@@ -22,8 +22,11 @@
 namespace ff::retrodepth {
 
 struct RetroDepthOptions {
-  contour::TraceOptions background{100, false, 40};  // bright widgets: grey >= 100
-  contour::TraceOptions foreground{100, true, 30};   // dark silhouettes inside the widgets
+  // Bright widgets (grey >= 100) and dark silhouettes inside them, both with the edges put by
+  // area (TraceOptions::area_subpixel: a fixed threshold would shift each view's edge by how
+  // bright that camera sees the widget; docs/retrodepth.md, touch).
+  contour::TraceOptions background{100, false, 40, 3, true, true};
+  contour::TraceOptions foreground{100, true, 30, 3, true, true};
   contour::ContourStereoOptions stereo;
   contour::PostProcessOptions post;
   int hull_erode_px = 3;       // shrink each widget hull so its blurred rim stays outside, px

@@ -1,6 +1,6 @@
 // The two-pass pipeline on a rig without distortion (the raw images are already rectified):
 // the sheet's contour lies at its depth, a ball over it gives a dark silhouette whose rim
-// depth is recovered.
+// depth is recovered; the contour depth evaluation with the rig's exact calibration.
 #include "ff/retrodepth/pipeline.h"
 
 #include <omp.h>
@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "ff/core/error.h"
+#include "ff/retrodepth/depth_eval.h"
 #include "ff/sim/ir_stereo.h"
 #include "ff/sim/raycast.h"
 
@@ -126,6 +127,24 @@ TEST(RetroDepth, OneThreadAndTwoGiveTheSameFrame) {
     EXPECT_EQ(one.foreground[c].contour.points, two.foreground[c].contour.points);
     EXPECT_TRUE(SameFloats(one.foreground[c].depth_m, two.foreground[c].depth_m)) << c;
   }
+}
+
+// DepthEvalOptions::exact_calibration: the simulator's true rig rectified (no board views), and
+// the hand's contour depths within the millimetre of the rim (one trial).
+TEST(RetroDepth, ContourDepthEvalWithTheExactCalibration) {
+  DepthEvalOptions o;
+  o.trials = 1;
+  o.speed_repeats = 1;
+  o.sgbm = false;
+  o.hand_states = false;
+  o.user_tasks = false;
+  o.exact_calibration = true;
+  const DepthEvalResult r = EvaluateContourDepth(o);
+  EXPECT_EQ(r.calibration.views, 0);
+  EXPECT_NEAR(r.calibration.baseline_m, o.sensor.baseline_m, 1e-9);
+  EXPECT_GT(r.points, 100);
+  EXPECT_GT(r.contour_coverage, 0.95);
+  EXPECT_LT(r.contour_depth_error_mm_median, 1.5);
 }
 
 TEST(RetroDepth, RejectsBadOptions) {

@@ -14,7 +14,10 @@ namespace ff::retrodepth {
 
 struct StylusOptions {
   int k = 10;                    // k-curvature step, contour points
-  float max_tip_angle_deg = 45;  // a pen tip is sharper than this (fingertips are rounder)
+  // A pen tip is sharper than this (fingertips are rounder). In `retrodepth run`'s simulated
+  // frames the pen's tip measures 46 deg (42 with the renderer's 2 x 2 rays alone, before its
+  // adaptive supersampling at edges) and the hands' sharpest peaks 79-84 deg: 60 sits between.
+  float max_tip_angle_deg = 60;
   int body_points = 50;          // contour points on each side of the tip used for the line fit
   int skip_points = 4;           // points next to the tip left out of the fit (the cone's apex)
   void Check() const;

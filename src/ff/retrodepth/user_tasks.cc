@@ -478,6 +478,10 @@ UserTaskResult RunUserTasks(const UserTaskOptions& options, const StereoCalibrat
         touch ? result.touch_targets : result.acquisition_targets;
     const int trials = touch ? options.touch_trials : options.acquisition_trials;
     SystemTaskStats* stats = touch ? result.touch : result.acquisition;
+    if (!touch && !options.acquisition) {
+      frame_index += static_cast<int64_t>(targets.size()) * trials;
+      continue;
+    }
     for (size_t target = 0; target < targets.size(); ++target) {
       for (int trial = 0; trial < trials; ++trial) {
         const uint64_t key = (touch ? 1000000ull : 0ull) + target * 1000ull + trial;

@@ -62,6 +62,9 @@ struct UserTaskOptions {
   double cube_size_m = 0.30;    // edge of the input volume (thesis: 30 x 30 x 30 cm), m
   double cube_bottom_m = 0.0;   // its lowest face above the table, m
   int acquisition_trials = 3;   // pointings per cell (thesis: 3 trials)
+  // false: skip the acquisition trials (for a quicker touch task; their frame indices are kept,
+  // so the touch trials see the same noise draws as with them).
+  bool acquisition = true;
   int touch_cols = 4;           // touch targets along x
   int touch_rows = 3;           // touch targets along y (4 x 3 = the thesis's 12 targets)
   double touch_spacing_m = 0.05;  // between targets (thesis: 5 cm), m

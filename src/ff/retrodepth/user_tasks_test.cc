@@ -129,6 +129,17 @@ TEST(UserTasks, SmallRunOfBothTasks) {
   }
   const Image<Rgb8> plot = PlotUserTasks(r);
   EXPECT_EQ(plot.height(), 360);
+  // Without the acquisition trials the touch trials keep their frames (noise draws): the same
+  // touch errors.
+  o.acquisition = false;
+  const UserTaskResult t = RunUserTasks(o, calib, rig.options(), RetroDepthOptions{});
+  for (int s = 0; s < 2; ++s) {
+    EXPECT_EQ(t.acquisition[s].trials, 0);
+    ASSERT_EQ(t.touch[s].errors.size(), r.touch[s].errors.size()) << s;
+    for (size_t i = 0; i < t.touch[s].errors.size(); ++i) {
+      EXPECT_EQ(t.touch[s].errors[i], r.touch[s].errors[i]) << s << " trial " << i;
+    }
+  }
 }
 
 // The per-trial touch errors in the JSON and their split into a per-target mean (where the
