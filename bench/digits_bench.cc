@@ -68,7 +68,8 @@ void BM_DigitsImageSteps(benchmark::State& state) {
   const DigitsOptions o;
   const SeamPrior& prior = fx.pipeline->seam_prior();
   Image<uint8_t> laser, led, mask;
-  Image<float> small, sobel;
+  Image<float> small;
+  SeamScratch ss;
   Seams seams;
   LaserScratch ls;
   FingertipScratch ts;
@@ -93,7 +94,7 @@ void BM_DigitsImageSteps(benchmark::State& state) {
     step_s[1] += lap(t);
     const std::vector<Valley> valleys = FindValleys(small, o.segmentation, mask);
     step_s[2] += lap(t);
-    CarveSeams(small, valleys, prior, o.segmentation, sobel, seams);
+    CarveSeams(small, valleys, prior, o.segmentation, ss, seams);
     step_s[3] += lap(t);
     DetectLaserPoints(laser, seams, prior, o.segmentation.factor, cal.intrinsics, cal.laser_plane,
                       cal.laser_origin_cam, &fx.pipeline->models(), o.laser, ls, points);

@@ -1,5 +1,7 @@
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -83,6 +85,160 @@ TEST(DigitsSteps, DownsampleAverages) {
   EXPECT_THROW(DownsampleLed(img, 3, s), ff::Error);
 }
 
+// A deterministic pseudo-random byte image (xorshift), values spread over 0 .. 255.
+Image<uint8_t> NoiseImage(int w, int h, uint32_t seed) {
+  Image<uint8_t> img(w, h);
+  uint32_t v = seed * 2654435761u + 1;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      v ^= v << 13;
+      v ^= v >> 17;
+      v ^= v << 5;
+      img(x, y) = static_cast<uint8_t>(v >> 24);
+    }
+  return img;
+}
+
+TEST(DigitsSteps, DownsampleIsTheBoxMeanForEveryFactor) {
+  // Wider than one pass of the column sums (64 output columns), every factor the options allow.
+  for (int factor : {1, 2, 3, 4, 5, 16}) {
+    const int w = 80 * factor, h = 3 * factor;
+    const Image<uint8_t> img = NoiseImage(w, h, static_cast<uint32_t>(factor));
+    Image<float> s;
+    DownsampleLed(img, factor, s);
+    ASSERT_EQ(s.width(), 80);
+    ASSERT_EQ(s.height(), 3);
+    for (int y = 0; y < 3; ++y)
+      for (int x = 0; x < 80; ++x) {
+        int sum = 0;
+        for (int dy = 0; dy < factor; ++dy)
+          for (int dx = 0; dx < factor; ++dx) sum += img(x * factor + dx, y * factor + dy);
+        ASSERT_EQ(s(x, y), static_cast<float>(sum) * (1.f / static_cast<float>(factor * factor)))
+            << "factor " << factor << " at " << x << ", " << y;
+      }
+  }
+  Image<float> s;
+  EXPECT_THROW(DownsampleLed(NoiseImage(34, 17, 1), 17, s), ff::Error);  // factor beyond 16
+}
+
+TEST(DigitsSteps, FusedSubtractAndDownsampleEqualsTheTwoSteps) {
+  for (int factor : {1, 3, 4}) {
+    const int w = 72 * factor, h = 5 * factor;
+    const Image<uint8_t> a = NoiseImage(w, h, 11), l = NoiseImage(w, h, 12), e = NoiseImage(w, h, 13);
+    Image<uint8_t> lo, eo, lo2, eo2;
+    Image<float> s, s2;
+    SubtractAmbient(a, l, e, lo, eo);
+    DownsampleLed(eo, factor, s);
+    SubtractAmbientDownsample(a, l, e, factor, lo2, eo2, s2);
+    ASSERT_EQ(s2.width(), s.width());
+    ASSERT_EQ(s2.height(), s.height());
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        ASSERT_EQ(lo2(x, y), lo(x, y));
+        ASSERT_EQ(eo2(x, y), eo(x, y));
+        ASSERT_EQ(lo(x, y), l(x, y) > a(x, y) ? l(x, y) - a(x, y) : 0);
+      }
+    for (int y = 0; y < s.height(); ++y)
+      for (int x = 0; x < s.width(); ++x) ASSERT_EQ(s2(x, y), s(x, y)) << "factor " << factor;
+  }
+  Image<uint8_t> lo, eo;
+  Image<float> s;
+  EXPECT_THROW(SubtractAmbientDownsample(NoiseImage(8, 4, 1), NoiseImage(8, 4, 2), NoiseImage(8, 3, 3), 4, lo, eo, s),
+               ff::Error);
+  EXPECT_THROW(SubtractAmbientDownsample(NoiseImage(9, 4, 1), NoiseImage(9, 4, 2), NoiseImage(9, 4, 3), 4, lo, eo, s),
+               ff::Error);
+}
+
+// CarveSeams' dynamic programme written plainly (per cell, each of the three steps checked
+// against the previous row's window), from the same costs: the reference for the padded form.
+std::vector<float> PlainSeamDp(const std::vector<float>& cost, const std::vector<int>& center, int h, int W, int ys,
+                               int dir, float bend, std::vector<int8_t>& from) {
+  const int K = 2 * W + 1;
+  const float inf = std::numeric_limits<float>::infinity();
+  std::vector<float> acc(static_cast<std::size_t>(h) * K, inf);
+  from.assign(static_cast<std::size_t>(h) * K, 0);
+  for (int k = 0; k < K; ++k) acc[ys * K + k] = k == W ? 0.f : inf;
+  const int y_end = dir > 0 ? h - 1 : 0;
+  for (int y = ys + dir; dir > 0 ? y <= y_end : y >= y_end; y += dir) {
+    const int yp = y - dir;
+    for (int k = 0; k < K; ++k) {
+      const int x = center[y] + k - W;
+      float best = inf;
+      int8_t arg = 0;
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int kp = x + dx - (center[yp] - W);
+        if (kp < 0 || kp >= K) continue;
+        const float v = acc[yp * K + kp] + (dx != 0 ? bend : 0.f);
+        if (v < best) {
+          best = v;
+          arg = static_cast<int8_t>(dx);
+        }
+      }
+      acc[y * K + k] = best + cost[y * K + k];
+      from[y * K + k] = arg;
+    }
+  }
+  return acc;
+}
+
+TEST(DigitsSteps, SeamCarvingEqualsThePlainDynamicProgramme) {
+  // Noisy images and prior lines from vertical to the steepest PredictSeams gives (2: the
+  // window moves 2 columns a row) and beyond (4.5: past the padding, the plain path), no valley:
+  // the seams start at the prior and must equal the plain programme's backtracked paths.
+  const int w = 60, h = 40;
+  for (const double slope : {0.0, 0.4, -1.0, 2.0, -2.0, 4.5}) {
+    const Image<uint8_t> bytes = NoiseImage(w, h, static_cast<uint32_t>(100 + 10 * slope));
+    Image<float> img(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) img(x, y) = bytes(x, y) / 16.f;
+    SeamPrior prior;
+    const double x0[kNumSeams] = {12, 24, 36, 48};
+    for (int s = 0; s < kNumSeams; ++s) prior.line[s] = Eigen::Vector3d(x0[s], 20, slope);
+    SegmentationOptions o;
+    SeamScratch scratch;
+    Seams seams;
+    CarveSeams(img, {}, prior, o, scratch, seams);
+    // The reference: the same costs (CarveSeams' scratch keeps the last seam's), plain DP.
+    double mean = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 1; x < w - 1; ++x) mean += scratch.sobel(x, y);
+    mean = std::max(mean / (static_cast<double>(w) * h), 1e-3);
+    const float inv_mean = static_cast<float>(1.0 / mean);
+    const int W = o.seam_window_px, K = 2 * W + 1;
+    for (int s = 0; s < kNumSeams; ++s) {
+      const int ys = 20;
+      std::vector<int> center(h);
+      for (int y = 0; y < h; ++y) center[y] = static_cast<int>(std::lround(x0[s] + slope * (y - ys)));
+      std::vector<float> cost(static_cast<std::size_t>(h) * K);
+      for (int y = 0; y < h; ++y)
+        for (int k = 0; k < K; ++k) {
+          const int x = center[y] + k - W;
+          const float dev = static_cast<float>(k - W) / static_cast<float>(W);
+          cost[y * K + k] = (x < 1 || x >= w - 1) ? 1e6f : -scratch.sobel(x, y) * inv_mean + 0.5f * dev * dev;
+        }
+      for (int dir : {1, -1}) {
+        std::vector<int8_t> from;
+        const std::vector<float> acc = PlainSeamDp(cost, center, h, W, ys, dir, o.seam_bend_cost, from);
+        const int y_end = dir > 0 ? h - 1 : 0;
+        int k = W;  // nothing reachable (a window steeper than one column a row): the centre
+        float best = std::numeric_limits<float>::infinity();
+        for (int kk = 0; kk < K; ++kk)
+          if (acc[y_end * K + kk] < best) {
+            best = acc[y_end * K + kk];
+            k = kk;
+          }
+        for (int y = y_end; y != ys; y -= dir) {
+          const int x = center[y] + k - W;
+          // Seams after the first are pushed right of their left neighbour by half a pixel.
+          const float expected = s == 0 ? static_cast<float>(x) : std::max(static_cast<float>(x), seams.at(s - 1, y) + 0.5f);
+          ASSERT_EQ(seams.at(s, y), expected) << "slope " << slope << " seam " << s << " row " << y;
+          k = std::clamp(x + from[y * K + k] - (center[y - dir] - W), 0, K - 1);
+        }
+      }
+    }
+  }
+}
+
 // A synthetic "hand": a palm block at the bottom with three fingers rising from it.
 Image<float> SyntheticHand(int w, int h) {
   Image<float> img(w, h, 0.f);
@@ -123,9 +279,9 @@ TEST(DigitsSteps, SeamFollowsTheEdgeBetweenTouchingFingers) {
   for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = r;
   std::vector<Valley> valleys = {{Eigen::Vector2i(30, 10), 5}};
   SegmentationOptions o;
-  Image<float> sobel;
+  SeamScratch scratch;
   Seams seams;
-  CarveSeams(img, valleys, prior, o, sobel, seams);
+  CarveSeams(img, valleys, prior, o, scratch, seams);
   EXPECT_TRUE(seams.from_valley[1]);
   for (int y = 12; y < h - 1; y += 5) {
     const int edge = 30 + (y - 10) / 4;
@@ -176,6 +332,28 @@ TEST(DigitsSteps, LaserBlobsAreSplitAtSeamsAndTriangulated) {
   std::array<LaserPoint, kNumDigits> again;
   DetectLaserPoints(laser, seams, prior, 4, K, plane, Eigen::Vector3d::Zero(), nullptr, o, scratch, again);
   EXPECT_EQ(again[3].pixels, out[3].pixels);
+  // The per-pixel geometry kept in the scratch follows a changed plane, intrinsics and fan
+  // binning: the same as a fresh scratch.
+  Plane other = plane;
+  other.d = 0.015;
+  Intrinsics K2 = K;
+  K2.distortion.k1 = -0.1;
+  for (const bool fan : {false, true})
+    for (const Intrinsics& k : {K, K2}) {
+      LaserOptions o2 = o;
+      o2.fan_binned = fan;
+      std::array<LaserPoint, kNumDigits> reused, fresh;
+      LaserScratch fresh_scratch;
+      DetectLaserPoints(laser, seams, prior, 4, k, other, Eigen::Vector3d::Zero(), nullptr, o2, scratch, reused);
+      DetectLaserPoints(laser, seams, prior, 4, k, other, Eigen::Vector3d::Zero(), nullptr, o2, fresh_scratch, fresh);
+      for (int d = 0; d < kNumDigits; ++d) {
+        ASSERT_EQ(reused[d].valid, fresh[d].valid);
+        EXPECT_EQ(reused[d].point_cam, fresh[d].point_cam) << "digit " << d << " fan " << fan;
+      }
+      if (!fan && k.distortion.k1 == 0) {
+        EXPECT_NEAR(reused[3].point_cam.y(), 0.015, 1e-9);
+      }
+    }
 }
 
 TEST(DigitsSteps, LaserScanFindsRunsAtEveryWordOffset) {
@@ -192,7 +370,7 @@ TEST(DigitsSteps, LaserScanFindsRunsAtEveryWordOffset) {
   for (int r = 0; r < kNumDigits; ++r) prior.region_digit[r] = r;
   LaserScratch scratch;
   for (const uint8_t value : {uint8_t{40}, uint8_t{255}})
-    for (int x0 : {0, 1, 5, 7, 8, 9, 15, 16, 63, 121, 122}) {
+    for (int x0 : {0, 1, 5, 7, 8, 9, 15, 16, 31, 32, 33, 63, 95, 96, 121, 122}) {
       Image<uint8_t> laser(128, 96, 0);
       for (int x = 0; x < 128; ++x) laser(x, 59) = 39;  // just below the threshold
       for (int x = x0; x < std::min(128, x0 + 6); ++x) laser(x, 60) = value;
@@ -816,6 +994,29 @@ TEST(DigitsGestures, TransitionsAreLabelledByTheNearerEnd) {
   }
   // The nearest-template rule reports a third posture on some of these paths.
   EXPECT_GT(wrong_without, 0);
+  // Held still there (the previous frame's point the same, or nearer than still_motion_rad),
+  // the frame is not on its way anywhere: the nearest template; moving, the path rule.
+  int still_cases = 0;
+  for (std::size_t A = 0; A < n; ++A)
+    for (std::size_t B = 0; B < n; ++B) {
+      if (B == A) continue;
+      std::array<DigitAngleEstimate, kNumDigits> fk;
+      sim::HandPose ik;
+      frame(A, B, 0.4, fk, ik);
+      GestureFeatures point, moved;
+      const int path = ClassifyGestureOnPath(fk, ik, t, static_cast<int>(A), on, nullptr, &point);
+      const int nearest = ClassifyGestureOnPath(fk, ik, t, -1, off);
+      if (path == nearest) continue;
+      ++still_cases;
+      EXPECT_EQ(ClassifyGestureOnPath(fk, ik, t, static_cast<int>(A), on, &point), nearest);
+      moved = point;
+      moved[2] += 2 * on.still_motion_rad;  // the middle finger's FK flexion (weight 1)
+      EXPECT_EQ(ClassifyGestureOnPath(fk, ik, t, static_cast<int>(A), on, &moved), path);
+      GestureOptions never = on;
+      never.still_motion_rad = 0;
+      EXPECT_EQ(ClassifyGestureOnPath(fk, ik, t, static_cast<int>(A), never, &point), path);
+    }
+  EXPECT_GT(still_cases, 0);
   GestureTemplates bad = t;
   bad.angles.clear();
   std::array<DigitAngleEstimate, kNumDigits> fk{};

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <utility>
 
 #include <opencv2/imgproc.hpp>
 
@@ -68,42 +69,108 @@ int BrightRunWidth(const Image<float>& image, int x, int y, float threshold, int
   return hi - lo + 1;
 }
 
-void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
-                     Image<uint8_t>& laser_out, Image<uint8_t>& led_out) {
+namespace {
+
+// o[i] = max(a[i] - b[i], 0) for n bytes (vectorises to a saturating subtract).
+inline void SubtractSaturated(const uint8_t* a, const uint8_t* b, uint8_t* o, int n) {
+  for (int i = 0; i < n; ++i) o[i] = static_cast<uint8_t>(std::max(a[i], b[i]) - b[i]);
+}
+
+// Columns per pass of the box filter: the column sums of one block of `factor` rows live on the
+// stack (factor <= 16, so at most 1024 of them).
+constexpr int kBoxChunk = 64;  // output columns
+
+// out[x] = the mean of the factor x factor box whose column sums start at col[x * factor].
+inline void BoxRow(const uint16_t* col, int n, int factor, float inv, float* out) {
+  if (factor == 4) {
+    for (int x = 0; x < n; ++x)
+      out[x] = static_cast<float>(col[4 * x] + col[4 * x + 1] + col[4 * x + 2] + col[4 * x + 3]) * inv;
+    return;
+  }
+  for (int x = 0; x < n; ++x) {
+    int s = 0;
+    for (int dx = 0; dx < factor; ++dx) s += col[x * factor + dx];
+    out[x] = static_cast<float>(s) * inv;
+  }
+}
+
+void CheckCycle(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led) {
   FF_CHECK(!ambient.empty() && ambient.width() == laser.width() && ambient.height() == laser.height() &&
                ambient.width() == led.width() && ambient.height() == led.height(),
            "digits: the three frames of a cycle must have the same non-empty size, got ", ambient.width(), "x",
            ambient.height(), ", ", laser.width(), "x", laser.height(), ", ", led.width(), "x", led.height());
+}
+
+void CheckFactor(const Image<uint8_t>& led, int factor) {
+  FF_CHECK(factor >= 1 && factor <= 16 && led.width() % factor == 0 && led.height() % factor == 0, "digits: image ",
+           led.width(), "x", led.height(), " not divisible by the downsampling factor ", factor, " (1 .. 16)");
+}
+
+}  // namespace
+
+void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
+                     Image<uint8_t>& laser_out, Image<uint8_t>& led_out) {
+  CheckCycle(ambient, laser, led);
   laser_out.resize(ambient.width(), ambient.height());
   led_out.resize(ambient.width(), ambient.height());
-  const std::size_t n = ambient.size();
-  const uint8_t* a = ambient.data();
-  const uint8_t* l = laser.data();
-  const uint8_t* e = led.data();
-  uint8_t* lo = laser_out.data();
-  uint8_t* eo = led_out.data();
-  for (std::size_t i = 0; i < n; ++i) {
-    lo[i] = l[i] > a[i] ? static_cast<uint8_t>(l[i] - a[i]) : 0;
-    eo[i] = e[i] > a[i] ? static_cast<uint8_t>(e[i] - a[i]) : 0;
+  const int w = ambient.width();
+  for (int y = 0; y < ambient.height(); ++y) {
+    SubtractSaturated(laser.row(y), ambient.row(y), laser_out.row(y), w);
+    SubtractSaturated(led.row(y), ambient.row(y), led_out.row(y), w);
   }
 }
 
 void DownsampleLed(const Image<uint8_t>& led, int factor, Image<float>& out) {
-  FF_CHECK(factor >= 1 && led.width() % factor == 0 && led.height() % factor == 0,
-           "digits: image ", led.width(), "x", led.height(), " not divisible by the downsampling factor ", factor);
+  CheckFactor(led, factor);
   const int w = led.width() / factor, h = led.height() / factor;
   out.resize(w, h);
   const float inv = 1.f / static_cast<float>(factor * factor);
-  std::vector<uint16_t> acc(static_cast<std::size_t>(w));
-  for (int y = 0; y < h; ++y) {
-    std::fill(acc.begin(), acc.end(), 0);
-    for (int dy = 0; dy < factor; ++dy) {
-      const uint8_t* r = led.row(y * factor + dy);
-      for (int x = 0; x < w; ++x)
-        for (int dx = 0; dx < factor; ++dx) acc[x] = static_cast<uint16_t>(acc[x] + r[x * factor + dx]);
+  uint16_t col[kBoxChunk * 16];
+  for (int y = 0; y < h; ++y)
+    for (int x0 = 0; x0 < w; x0 += kBoxChunk) {
+      const int n = std::min(kBoxChunk, w - x0), nf = n * factor;
+      for (int dy = 0; dy < factor; ++dy) {
+        const uint8_t* r = led.row(y * factor + dy) + x0 * factor;
+        if (dy == 0)
+          for (int i = 0; i < nf; ++i) col[i] = r[i];
+        else
+          for (int i = 0; i < nf; ++i) col[i] = static_cast<uint16_t>(col[i] + r[i]);
+      }
+      BoxRow(col, n, factor, inv, out.row(y) + x0);
     }
-    float* o = out.row(y);
-    for (int x = 0; x < w; ++x) o[x] = acc[x] * inv;
+}
+
+void SubtractAmbientDownsample(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
+                               int factor, Image<uint8_t>& laser_out, Image<uint8_t>& led_out,
+                               Image<float>& led_small) {
+  CheckCycle(ambient, laser, led);
+  CheckFactor(led, factor);
+  const int W = ambient.width();
+  laser_out.resize(W, ambient.height());
+  led_out.resize(W, ambient.height());
+  const int w = W / factor, h = ambient.height() / factor;
+  led_small.resize(w, h);
+  const float inv = 1.f / static_cast<float>(factor * factor);
+  uint16_t col[kBoxChunk * 16];
+  for (int y = 0; y < h; ++y) {
+    // One block of `factor` rows: both subtractions row by row (still in cache), the LED rows
+    // summed per column, then the boxes.
+    for (int dy = 0; dy < factor; ++dy) {
+      const int yy = y * factor + dy;
+      SubtractSaturated(laser.row(yy), ambient.row(yy), laser_out.row(yy), W);
+      SubtractSaturated(led.row(yy), ambient.row(yy), led_out.row(yy), W);
+    }
+    for (int x0 = 0; x0 < w; x0 += kBoxChunk) {
+      const int n = std::min(kBoxChunk, w - x0), nf = n * factor;
+      for (int dy = 0; dy < factor; ++dy) {
+        const uint8_t* r = led_out.row(y * factor + dy) + x0 * factor;
+        if (dy == 0)
+          for (int i = 0; i < nf; ++i) col[i] = r[i];
+        else
+          for (int i = 0; i < nf; ++i) col[i] = static_cast<uint16_t>(col[i] + r[i]);
+      }
+      BoxRow(col, n, factor, inv, led_small.row(y) + x0);
+    }
   }
 }
 
@@ -232,9 +299,10 @@ SeamPrior PredictSeams(const std::array<FingerModel, kNumDigits>& models, const 
 }
 
 void CarveSeams(const Image<float>& img, const std::vector<Valley>& valleys, const SeamPrior& prior,
-                const SegmentationOptions& options, Image<float>& sobel, Seams& seams) {
+                const SegmentationOptions& options, SeamScratch& sc, Seams& seams) {
   const int w = img.width(), h = img.height();
   // 1-D horizontal Sobel: [-1 0 1] across, smoothed [1 2 1] down.
+  Image<float>& sobel = sc.sobel;
   sobel.resize(w, h);
   double mean = 0;
   for (int y = 0; y < h; ++y) {
@@ -243,21 +311,25 @@ void CarveSeams(const Image<float>& img, const std::vector<Valley>& valleys, con
     const float* c = img.row(std::min(y + 1, h - 1));
     float* o = sobel.row(y);
     o[0] = o[w - 1] = 0;
-    for (int x = 1; x < w - 1; ++x) {
+    for (int x = 1; x < w - 1; ++x)
       o[x] = std::abs((a[x + 1] - a[x - 1]) + 2 * (b[x + 1] - b[x - 1]) + (c[x + 1] - c[x - 1]));
-      mean += o[x];
-    }
+    // Four partial sums per row. On the pipeline's images (box means of a power-of-two factor:
+    // multiples of 1 / factor^2, far below 2^53 in sum) every partial sum is exact, so the mean
+    // does not depend on the order.
+    double s4[4] = {0, 0, 0, 0};
+    int x = 1;
+    for (; x + 4 <= w - 1; x += 4)
+      for (int k = 0; k < 4; ++k) s4[k] += o[x + k];
+    for (; x < w - 1; ++x) s4[0] += o[x];
+    mean += (s4[0] + s4[1]) + (s4[2] + s4[3]);
   }
   mean = std::max(mean / (static_cast<double>(w) * h), 1e-3);
   const float inv_mean = static_cast<float>(1.0 / mean);
   // Match valleys to the predicted gaps (greedy by distance, one valley per gap).
   std::array<int, kNumSeams> match;
   match.fill(-1);
-  struct Pair {
-    double dist;
-    int seam, valley;
-  };
-  std::vector<Pair> pairs;
+  std::vector<SeamScratch::Pair>& pairs = sc.pairs;
+  pairs.clear();
   for (int s = 0; s < kNumSeams; ++s)
     for (int v = 0; v < static_cast<int>(valleys.size()); ++v) {
       const Eigen::Vector3d& L = prior.line[s];
@@ -265,20 +337,31 @@ void CarveSeams(const Image<float>& img, const std::vector<Valley>& valleys, con
       const double d = std::abs(valleys[v].point.x() - xp);
       if (d < options.valley_match_px) pairs.push_back({d, s, v});
     }
-  std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.dist < b.dist; });
-  std::vector<bool> used(valleys.size(), false);
-  for (const Pair& p : pairs)
-    if (match[p.seam] < 0 && !used[p.valley]) {
+  std::sort(pairs.begin(), pairs.end(),
+            [](const SeamScratch::Pair& a, const SeamScratch::Pair& b) { return a.dist < b.dist; });
+  sc.used.assign(valleys.size(), 0);
+  for (const SeamScratch::Pair& p : pairs)
+    if (match[p.seam] < 0 && !sc.used[p.valley]) {
       match[p.seam] = p.valley;
-      used[p.valley] = true;
+      sc.used[p.valley] = 1;
     }
   seams.rows = h;
   seams.x.assign(static_cast<std::size_t>(kNumSeams) * h, 0.f);
   const int W = options.seam_window_px, K = 2 * W + 1;
-  std::vector<float> cost(static_cast<std::size_t>(h) * K), acc(static_cast<std::size_t>(h) * K);
-  std::vector<int8_t> from(static_cast<std::size_t>(h) * K);
-  std::vector<int> center(h);
+  // acc rows are padded by kPad inf cells on both sides: a step from outside the previous row's
+  // window reads inf, which never wins (the same as skipping it).
+  constexpr int kPad = 4;
+  const int KP = K + 2 * kPad;
   const float inf = std::numeric_limits<float>::infinity();
+  sc.cost.resize(static_cast<std::size_t>(h) * K);
+  sc.acc.assign(static_cast<std::size_t>(h) * KP, inf);
+  sc.from.resize(static_cast<std::size_t>(h) * K);
+  sc.center.resize(h);
+  float* cost = sc.cost.data();
+  int8_t* from = sc.from.data();
+  int* center = sc.center.data();
+  auto acc_row = [&](int y) { return sc.acc.data() + static_cast<std::size_t>(y) * KP + kPad; };
+  const float bend = options.seam_bend_cost;
   for (int s = 0; s < kNumSeams; ++s) {
     const Eigen::Vector3d& L = prior.line[s];
     int ys;
@@ -301,33 +384,64 @@ void CarveSeams(const Image<float>& img, const std::vector<Valley>& valleys, con
     // DP away from the start row in both directions: each step moves at most one column.
     for (int dir : {1, -1}) {
       const int y_end = dir > 0 ? h - 1 : 0;
-      for (int k = 0; k < K; ++k) acc[ys * K + k] = k == W ? 0.f : inf;
+      float* a0 = acc_row(ys);
+      for (int k = 0; k < K; ++k) a0[k] = k == W ? 0.f : inf;
       for (int y = ys + dir; dir > 0 ? y <= y_end : y >= y_end; y += dir) {
         const int yp = y - dir;
-        for (int k = 0; k < K; ++k) {
-          const int x = center[y] + k - W;
-          float best = inf;
-          int8_t arg = 0;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int kp = x + dx - (center[yp] - W);  // previous column x + dx
-            if (kp < 0 || kp >= K) continue;
-            const float v = acc[yp * K + kp] + (dx != 0 ? options.seam_bend_cost : 0.f);
-            if (v < best) {
-              best = v;
-              arg = static_cast<int8_t>(dx);
+        const float* ap = acc_row(yp);
+        float* ay = acc_row(y);
+        const float* cy = cost + static_cast<std::ptrdiff_t>(y) * K;
+        int8_t* fy = from + static_cast<std::ptrdiff_t>(y) * K;
+        // Column k of row y continues column k + shift + dx of row yp (dx = -1, 0, 1; ties: the
+        // first in that order).
+        const int shift = center[y] - center[yp];
+        if (std::abs(shift) + 1 <= kPad) {
+          for (int k = 0; k < K; ++k) {
+            const float* q = ap + k + shift;
+            const float vm = q[-1] + bend, v0 = q[0] + 0.f, vp = q[1] + bend;
+            float best = inf;
+            int8_t arg = 0;
+            if (vm < best) {
+              best = vm;
+              arg = -1;
             }
+            if (v0 < best) {
+              best = v0;
+              arg = 0;
+            }
+            if (vp < best) {
+              best = vp;
+              arg = 1;
+            }
+            ay[k] = best + cy[k];
+            fy[k] = arg;
           }
-          acc[y * K + k] = best + cost[y * K + k];
-          from[y * K + k] = arg;
+        } else {
+          for (int k = 0; k < K; ++k) {
+            float best = inf;
+            int8_t arg = 0;
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int kp = k + shift + dx;
+              if (kp < 0 || kp >= K) continue;
+              const float v = ap[kp] + (dx != 0 ? bend : 0.f);
+              if (v < best) {
+                best = v;
+                arg = static_cast<int8_t>(dx);
+              }
+            }
+            ay[k] = best + cy[k];
+            fy[k] = arg;
+          }
         }
       }
       // Backtrack from the cheapest end.
       int k = W;
       if (ys != y_end) {
         float best = inf;
+        const float* ae = acc_row(y_end);
         for (int kk = 0; kk < K; ++kk)
-          if (acc[y_end * K + kk] < best) {
-            best = acc[y_end * K + kk];
+          if (ae[kk] < best) {
+            best = ae[kk];
             k = kk;
           }
       }
@@ -359,12 +473,17 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
                        LaserScratch& sc, std::array<LaserPoint, kNumDigits>& out) {
   for (auto& p : out) p = LaserPoint();
   const int w = laser.width(), h = laser.height();
-  if (sc.rays.width() != w || sc.rays.height() != h || sc.rays_fx != K.fx) {
+  const std::array<double, 11> rays_key = {static_cast<double>(w), static_cast<double>(h), K.fx, K.fy, K.cx, K.cy,
+                                           K.distortion.k1, K.distortion.k2, K.distortion.p1, K.distortion.p2,
+                                           K.distortion.k3};
+  bool rays_changed = false;
+  if (sc.rays.width() != w || sc.rays.height() != h || sc.rays_key != rays_key) {
     sc.rays.resize(w, h);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x)
         sc.rays(x, y) = K.Undistort(Eigen::Vector2d((x - K.cx) / K.fx, (y - K.cy) / K.fy)).cast<float>();
-    sc.rays_fx = K.fx;
+    sc.rays_key = rays_key;
+    rays_changed = true;
   }
   const Eigen::Vector3f nf = plane.normal.cast<float>();
   const float df = static_cast<float>(plane.d);
@@ -399,6 +518,55 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     }
     return best;
   };
+  // The fan-angle bins (LaserOptions::fan_binned): uniform in tan(angle) about the apex, in the
+  // plane's basis bu (the camera's z projected into the plane) and bv across.
+  const double s_max = std::tan(80.0 * M_PI / 180.0);  // fan angles within +-80 deg of forward
+  const double ds = options.fan_bin_rad;  // fan_bin_rad wide ahead, narrower off-axis
+  const int n_bins = static_cast<int>(std::ceil(2 * s_max / ds));
+  Eigen::Vector3d bu = Eigen::Vector3d::UnitZ() - plane.normal.z() * plane.normal;
+  if (bu.norm() < 1e-6) bu = Eigen::Vector3d::UnitX() - plane.normal.x() * plane.normal;
+  bu.normalize();
+  const Eigen::Vector3d bv = plane.normal.cross(bu);
+  // The per-pixel geometry (LaserScratch::PixelGeometry): the same computations, once.
+  std::array<double, 52> geo_key{};
+  {
+    std::size_t i = 0;
+    for (double v : rays_key) geo_key[i++] = v;
+    for (int k = 0; k < 3; ++k) geo_key[i++] = plane.normal[k];
+    geo_key[i++] = plane.d;
+    for (int k = 0; k < 3; ++k) geo_key[i++] = laser_origin[k];
+    geo_key[i++] = models != nullptr;
+    if (models != nullptr)
+      for (int d = 0; d < kNumDigits; ++d)
+        for (int k = 0; k < 3; ++k) {
+          geo_key[i++] = lat_n[d][k];
+          geo_key[i++] = lat_p[d][k];
+        }
+    else
+      i += 6 * kNumDigits;
+    geo_key[i++] = max_lat;
+    geo_key[i++] = options.fan_binned;
+    geo_key[i++] = ds;
+  }
+  if (rays_changed || sc.geometry.width() != w || sc.geometry.height() != h || sc.geometry_key != geo_key) {
+    sc.geometry.resize(w, h);
+    const Eigen::Vector3f bu_f = bu.cast<float>(), bv_f = bv.cast<float>(), o_f = laser_origin.cast<float>();
+    const float inv_ds = static_cast<float>(1.0 / ds), s_max_f = static_cast<float>(s_max);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        LaserScratch::PixelGeometry& g = sc.geometry(x, y);
+        g = LaserScratch::PixelGeometry();
+        g.on_plane = pixel_point(x, y, g.p);
+        g.digit = static_cast<int8_t>(models != nullptr && g.on_plane ? point_digit(g.p) : sim::kThumb);
+        if (!options.fan_binned || !g.on_plane) continue;
+        const Eigen::Vector3f wv = g.p - o_f;
+        const float fwd = wv.dot(bu_f);
+        if (fwd <= 1e-6f) continue;  // behind the apex: no fan ray reaches it
+        const float t = std::clamp(wv.dot(bv_f) / fwd, -s_max_f, s_max_f);
+        g.fan_bin = std::min(static_cast<int>((t + s_max_f) * inv_ds), n_bins - 1);
+      }
+    sc.geometry_key = geo_key;
+  }
   const int T = options.threshold_dn;
   const bool swar = T < 128;
   constexpr uint64_t kHigh = 0x8080808080808080ull, kOnes = 0x0101010101010101ull;
@@ -420,6 +588,15 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
       // no byte has its high bit set, neither itself nor after adding 128 - T (a carry out of a
       // byte only happens when that byte's own high bit is set, so no lit byte is missed).
       if (swar && (x & 7) == 0) {
+        while (x + 32 <= w) {  // 32 at a time first
+          uint64_t v[4];
+          std::memcpy(v, r + x, 32);
+          if ((((v[0] | (v[0] + swar_add)) | (v[1] | (v[1] + swar_add)) | (v[2] | (v[2] + swar_add)) |
+                (v[3] | (v[3] + swar_add))) &
+               kHigh) != 0)
+            break;
+          x += 32;
+        }
         while (x + 8 <= w) {
           uint64_t v;
           std::memcpy(&v, r + x, 8);
@@ -455,17 +632,13 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
     const int label = find(run.label);
     const int row_small = std::clamp(static_cast<int>((run.y + 0.5) / factor), 0, seams.rows - 1);
     const uint8_t* r = laser.row(run.y);
+    const LaserScratch::PixelGeometry* geo = sc.geometry.row(run.y);
     for (int x = run.x0; x <= run.x1; ++x) {
-      Eigen::Vector3f p = Eigen::Vector3f::Zero();
-      const bool on_plane = (models != nullptr || options.fan_binned) && pixel_point(x, run.y, p);
-      int region;
-      if (models != nullptr)
-        region = on_plane ? point_digit(p) : static_cast<int>(sim::kThumb);
-      else
-        region = seams.Region(SmallFromFull(x, factor), row_small);
+      const LaserScratch::PixelGeometry& g = geo[x];
+      const int region = models != nullptr ? g.digit : seams.Region(SmallFromFull(x, factor), row_small);
       const int key = label * kNumDigits + region;
-      if (options.fan_binned && on_plane)
-        sc.pixels.push_back({key, static_cast<float>(r[x] - T + 1), p});
+      if (options.fan_binned && g.on_plane)
+        sc.pixels.push_back({key, static_cast<float>(r[x] - T + 1), g.fan_bin, g.p});
       LaserScratch::Blob& b = sc.blobs[key];
       if (b.count == 0) {
         touched.push_back(key);
@@ -517,9 +690,19 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
       const double max_cost = 2 * options.max_digit_distance_m;
       double best_cost = max_cost;
       digit = -1;
+      // DigitFitCost is its lateral distance plus an in-plane one (>= 0): the fingers are tried
+      // nearest plane first, and one whose lateral distance alone exceeds the best cost so far
+      // cannot win (the first, in digit order, of equal costs wins, as in digit order).
+      std::array<std::pair<double, int>, kNumDigits - 1> by_lateral;
       for (int dd = sim::kIndex; dd < kNumDigits; ++dd) {
+        const FingerModel& fm = (*models)[dd];
+        by_lateral[dd - sim::kIndex] = {std::abs(fm.lateral_normal.dot(p - fm.pivot)), dd};
+      }
+      std::sort(by_lateral.begin(), by_lateral.end());
+      for (const auto& [lateral, dd] : by_lateral) {
+        if (lateral > best_cost) break;
         const double cost = DigitFitCost((*models)[dd], p);
-        if (cost < best_cost) {
+        if (cost < best_cost || (cost == best_cost && digit >= 0 && dd < digit)) {
           best_cost = cost;
           digit = dd;
         }
@@ -569,9 +752,6 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
   // division per pixel) and weigh their angular width: the same as uniform angle bins.
   const bool any = std::any_of(chosen_label.begin(), chosen_label.end(), [](int l) { return l >= 0; });
   if (options.fan_binned && any) {
-    const double s_max = std::tan(80.0 * M_PI / 180.0);  // fan angles within +-80 deg of forward
-    const double ds = options.fan_bin_rad;  // fan_bin_rad wide ahead, narrower off-axis
-    const int n_bins = static_cast<int>(std::ceil(2 * s_max / ds));
     if (sc.fan_bins.size() != static_cast<std::size_t>(n_bins) * kNumDigits || sc.fan_bin_ds != ds) {
       sc.fan_bins.assign(static_cast<std::size_t>(n_bins) * kNumDigits, Eigen::Vector4d::Zero());
       sc.fan_bin_width.resize(n_bins);
@@ -580,24 +760,11 @@ void DetectLaserPoints(const Image<uint8_t>& laser, const Seams& seams, const Se
       sc.fan_bin_ds = ds;
     }
     sc.touched_bins.clear();
-    // In-plane basis: bu = the camera's z projected into the plane, bv across.
-    const Eigen::Vector3d n = plane.normal;
-    Eigen::Vector3d bu = Eigen::Vector3d::UnitZ() - n.z() * n;
-    if (bu.norm() < 1e-6) bu = Eigen::Vector3d::UnitX() - n.x() * n;
-    bu.normalize();
-    const Eigen::Vector3d bv = n.cross(bu);
-    const Eigen::Vector3f bu_f = bu.cast<float>(), bv_f = bv.cast<float>(), o_f = laser_origin.cast<float>();
-    const float inv_ds = static_cast<float>(1.0 / ds), s_max_f = static_cast<float>(s_max);
     for (const LaserScratch::Pixel& px : sc.pixels) {
       const int d = sc.blobs[px.key].digit;
-      if (d < 0 || chosen_label[d] != px.key / kNumDigits) continue;
-      const Eigen::Vector3f wv = px.p - o_f;
-      const float fwd = wv.dot(bu_f);
-      if (fwd <= 1e-6f) continue;  // behind the apex: no fan ray reaches it
-      const float t = std::clamp(wv.dot(bv_f) / fwd, -s_max_f, s_max_f);
-      const int bin = std::min(static_cast<int>((t + s_max_f) * inv_ds), n_bins - 1);
-      Eigen::Vector4d& acc = sc.fan_bins[static_cast<std::size_t>(d) * n_bins + bin];
-      if (acc.w() == 0) sc.touched_bins.push_back(d * n_bins + bin);
+      if (d < 0 || chosen_label[d] != px.key / kNumDigits || px.fan_bin < 0) continue;
+      Eigen::Vector4d& acc = sc.fan_bins[static_cast<std::size_t>(d) * n_bins + px.fan_bin];
+      if (acc.w() == 0) sc.touched_bins.push_back(d * n_bins + px.fan_bin);
       acc += Eigen::Vector4d(px.w * px.p.x(), px.w * px.p.y(), px.w * px.p.z(), px.w);
     }
     std::array<Eigen::Vector4d, kNumDigits> sum;

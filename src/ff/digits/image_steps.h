@@ -45,8 +45,14 @@ constexpr int kNumSeams = kNumDigits - 1;
 void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
                      Image<uint8_t>& laser_out, Image<uint8_t>& led_out);
 
-/// 2. Box-average by `factor` in x and y (width and height divisible by factor).
+/// 2. Box-average by `factor` (1 .. 16) in x and y (width and height divisible by factor).
 void DownsampleLed(const Image<uint8_t>& led, int factor, Image<float>& out);
+
+/// 1 + 2 in one pass over each block of `factor` rows (the pipeline's form: the LED rows are
+/// summed while still in cache). Identical to SubtractAmbient, then DownsampleLed of led_out.
+void SubtractAmbientDownsample(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
+                               int factor, Image<uint8_t>& laser_out, Image<uint8_t>& led_out,
+                               Image<float>& led_small);
 
 struct SegmentationOptions {
   int factor = 4;                    // LED image downsampling for separation and fingertips
@@ -92,9 +98,23 @@ struct Seams {
   }
 };
 
-/// 4. Seam carving through each gap (see the header comment). `sobel` is scratch.
+/// Scratch buffers for CarveSeams (reused per frame: no allocation after the first).
+struct SeamScratch {
+  Image<float> sobel;            // |horizontal Sobel| of the downsampled LED image
+  std::vector<float> cost, acc;  // per row and window column; acc padded by inf on both sides
+  std::vector<int8_t> from;      // the DP's step per row and window column
+  std::vector<int> center;       // window centre column per row
+  struct Pair {
+    double dist;
+    int seam, valley;
+  };
+  std::vector<Pair> pairs;  // valley / predicted gap candidates
+  std::vector<char> used;
+};
+
+/// 4. Seam carving through each gap (see the header comment).
 void CarveSeams(const Image<float>& led_small, const std::vector<Valley>& valleys, const SeamPrior& prior,
-                const SegmentationOptions& options, Image<float>& sobel, Seams& seams);
+                const SegmentationOptions& options, SeamScratch& scratch, Seams& seams);
 
 struct LaserOptions {
   int threshold_dn = 40;        // binarisation of the ambient-free laser image, DN
@@ -142,6 +162,7 @@ struct LaserScratch {
   struct Pixel {
     int key;            // its blob
     float w;            // brightness weight
+    int fan_bin;        // PixelGeometry::fan_bin
     Eigen::Vector3f p;  // on the laser plane
   };
   std::vector<Pixel> pixels;              // this frame's laser pixels (fan_binned)
@@ -149,8 +170,18 @@ struct LaserScratch {
   std::vector<double> fan_bin_width;      // angular width per bin, radians
   double fan_bin_ds = 0;
   std::vector<int> touched_bins;
+  // Per pixel, what depends only on the calibration (built on the first frame and whenever the
+  // intrinsics, laser plane, fan apex, models or options change; `geometry_key` holds them).
+  struct PixelGeometry {
+    Eigen::Vector3f p = Eigen::Vector3f::Zero();  // its ray met with the laser plane
+    int fan_bin = -1;     // fan-angle bin of p (fan_binned; -1: none, behind the apex)
+    int8_t digit = 0;     // with models: the digit of p (nearest principal plane, else thumb)
+    bool on_plane = false;  // the ray meets the plane (p valid)
+  };
+  Image<PixelGeometry> geometry;
+  std::array<double, 52> geometry_key{};
   Image<Eigen::Vector2f> rays;  // undistorted normalised coordinates per pixel (built once)
-  double rays_fx = 0;
+  std::array<double, 11> rays_key{};  // size, intrinsics, distortion
 };
 
 /// 5. One laser point per digit (hand.h order). With `models`, merged components are split

@@ -469,15 +469,39 @@ double DigitFitCost(const FingerModel& m, const Eigen::Vector3d& p) {
   return lateral + std::sqrt(best);
 }
 
-double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
-                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& o,
-                double dip, const Eigen::Vector3d* hidden_end) {
+namespace {
+
+// The abduction rotation about the model's axis.
+Eigen::Matrix3d AbductionRotation(const FingerModel& m, double abd) {
+  return abd == 0 ? Eigen::Matrix3d::Identity() : Eigen::AngleAxisd(abd, m.abd_axis).toRotationMatrix();
+}
+
+// AbductionRotation of the last abduction asked for (the searches change one coordinate at a
+// time, the coarse grid none: most evaluations reuse it).
+class AbductionCache {
+ public:
+  explicit AbductionCache(const FingerModel& m) : m_(m) {}
+  const Eigen::Matrix3d& operator()(double abd) {
+    if (!(abd == abd_)) {
+      abd_ = abd;
+      R_ = AbductionRotation(m_, abd);
+    }
+    return R_;
+  }
+
+ private:
+  const FingerModel& m_;
+  double abd_ = std::numeric_limits<double>::quiet_NaN();
+  Eigen::Matrix3d R_ = Eigen::Matrix3d::Identity();
+};
+
+// IkEnergy with the abduction rotation R = AbductionRotation(m, abd) given.
+double IkEnergyRotated(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
+                       const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd,
+                       const Eigen::Matrix3d& R, const IkOptions& o, double dip, const Eigen::Vector3d* hidden_end) {
   double e = 0;
   const bool free_dip = dip >= 0 && m.finger != sim::kThumb;
-  // The abduction rotation, once per call (it applies to the fingertip, the end sphere and the
-  // laser point).
-  const Eigen::Matrix3d R = abd == 0 ? Eigen::Matrix3d::Identity()
-                                     : Eigen::AngleAxisd(abd, m.abd_axis).toRotationMatrix();
+  // The abduction rotation applies to the fingertip, the end sphere and the laser point.
   auto rotate = [&](const Eigen::Vector3d& p) -> Eigen::Vector3d {
     return abd == 0 ? p : Eigen::Vector3d(m.pivot + R * (p - m.pivot));
   };
@@ -564,6 +588,14 @@ double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d
   return e;
 }
 
+}  // namespace
+
+double IkEnergy(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
+                const std::vector<Eigen::Vector3d>& tips, double a, double b, double abd, const IkOptions& o,
+                double dip, const Eigen::Vector3d* hidden_end) {
+  return IkEnergyRotated(m, K, laser_obs, tips, a, b, abd, AbductionRotation(m, abd), o, dip, hidden_end);
+}
+
 DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eigen::Vector3d* laser_obs,
                            const std::vector<Eigen::Vector3d>& tips, const DigitAngleEstimate* previous,
                            const IkOptions& o, const Eigen::Vector3d* hidden_end) {
@@ -574,8 +606,9 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
     return fk;  // nothing observed
   }
   const double abd0 = thumb ? 0.0 : fk.abd;
+  AbductionCache rotation(m);
   auto energy = [&](double a, double b, double abd) {
-    return IkEnergy(m, K, laser_obs, tips, a, b, abd, o, -1, hidden_end);
+    return IkEnergyRotated(m, K, laser_obs, tips, a, b, abd, rotation(abd), o, -1, hidden_end);
   };
   // Coarse grid (the thesis' brute force, at a coarser step) at the FK abduction.
   double best_a = 0, best_b = thumb ? kThumbFkAbductionRad : 0, best_abd = abd0;
@@ -593,12 +626,15 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
   struct Start {
     double a, b, abd;
   };
-  std::vector<Start> starts = {{best_a, best_b, best_abd}};
-  if (fk.valid) starts.push_back({fk.a, fk.b, abd0});
-  if (previous != nullptr && previous->valid) starts.push_back({previous->a, previous->b, previous->abd});
+  std::array<Start, 3> starts;
+  int n_starts = 0;
+  starts[n_starts++] = {best_a, best_b, best_abd};
+  if (fk.valid) starts[n_starts++] = {fk.a, fk.b, abd0};
+  if (previous != nullptr && previous->valid) starts[n_starts++] = {previous->a, previous->b, previous->abd};
   DigitAngleEstimate out;
   out.energy = std::numeric_limits<double>::infinity();
-  for (const Start& s0 : starts) {
+  for (int si = 0; si < n_starts; ++si) {
+    const Start& s0 = starts[si];
     double a = s0.a, b = s0.b, abd = s0.abd;
     double e = energy(a, b, abd);
     double step = 0.5 * o.coarse_step_rad;
@@ -651,7 +687,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
       const sim::JointLimits& limits = sim::DefaultJointLimits();
       const double dip_min = limits[m.finger][3][0], dip_max = limits[m.finger][3][1];
       double a = out.a, b = out.b, abd = out.abd, dip = std::clamp(kDipPerPip * out.b, dip_min, dip_max);
-      double e = IkEnergy(m, K, laser_obs, tips, a, b, abd, o, dip, hidden_end);
+      double e = IkEnergyRotated(m, K, laser_obs, tips, a, b, abd, rotation(abd), o, dip, hidden_end);
       double step = 0.5 * o.coarse_step_rad;
       // Pattern search over (a, b, abd, dip), with the diagonals of the valleys the fingertip
       // and the laser leave: b against dip (the tip's image point) and a against b.
@@ -665,7 +701,7 @@ DigitAngleEstimate SolveIk(const FingerModel& m, const Intrinsics& K, const Eige
           const double nb = std::clamp(b + d[1] * step, m.b_min, m.b_max);
           const double nabd = std::clamp(abd + d[2] * step, -o.max_abd_rad, o.max_abd_rad);
           const double ndip = std::clamp(dip + d[3] * step, dip_min, dip_max);
-          const double ne = IkEnergy(m, K, laser_obs, tips, na, nb, nabd, o, ndip, hidden_end);
+          const double ne = IkEnergyRotated(m, K, laser_obs, tips, na, nb, nabd, rotation(nabd), o, ndip, hidden_end);
           if (ne < e) {
             a = na;
             b = nb;

@@ -18,6 +18,8 @@ const std::vector<std::string>& GestureNames() {
 
 void GestureOptions::Check() const {
   FF_CHECK(std::isfinite(ik_weight) && ik_weight >= 0, "gestures: ik_weight must be >= 0, got ", ik_weight);
+  FF_CHECK(std::isfinite(still_motion_rad) && still_motion_rad >= 0, "gestures: still_motion_rad must be >= 0, got ",
+           still_motion_rad);
   FF_CHECK(pinch_closed_m >= 0 && pinch_open_m > pinch_closed_m,
            "gestures: need 0 <= pinch_closed_m < pinch_open_m");
 }
@@ -99,7 +101,8 @@ GestureTemplates BuildGestureTemplates(const DigitsCalibration& calibration,
 }
 
 int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk, const sim::HandPose& ik_pose,
-                          const GestureTemplates& templates, int previous, const GestureOptions& o) {
+                          const GestureTemplates& templates, int previous, const GestureOptions& o,
+                          const GestureFeatures* previous_point, GestureFeatures* point) {
   const std::size_t n = GestureNames().size();
   FF_CHECK(templates.flexion.size() == n && templates.angles.size() == n,
            "gestures: templates do not match GestureNames()");
@@ -114,6 +117,7 @@ int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>
     x[5 + i] = ik[i];
     w[5 + i] = o.ik_weight * AngleWeight(i);
   }
+  if (point != nullptr) *point = x;
   auto tmpl = [&](std::size_t k, int i) { return i < 5 ? templates.flexion[k][i] : templates.angles[k][i - 5]; };
   double best = std::numeric_limits<double>::infinity();
   int arg = 0;
@@ -126,6 +130,11 @@ int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>
     }
   }
   if (!o.transition_aware || previous < 0 || previous >= static_cast<int>(n)) return arg;
+  if (previous_point != nullptr && o.still_motion_rad > 0) {
+    double m2 = 0;
+    for (int i = 0; i < kDims; ++i) m2 += w[i] * (x[i] - (*previous_point)[i]) * (x[i] - (*previous_point)[i]);
+    if (m2 < o.still_motion_rad * o.still_motion_rad) return arg;  // held still: no transition
+  }
   // On the way from the previous gesture A to B: the nearest point of the segment A-B.
   const std::size_t A = static_cast<std::size_t>(previous);
   best = 0;
@@ -208,13 +217,12 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
   FF_CHECK(frames.led.width() == K.width && frames.led.height() == K.height, "digits: frame size ",
            frames.led.width(), "x", frames.led.height(), " differs from the calibrated ", K.width, "x", K.height);
   DigitsResult& r = result_;
-  // 1. Ambient subtraction.
-  SubtractAmbient(frames.ambient, frames.laser, frames.led, laser_, led_);
-  // 3. Finger separation on the downsampled LED image.
+  // 1. Ambient subtraction, and the downsampled LED image for step 3 in the same pass.
   const int factor = options_.segmentation.factor;
-  DownsampleLed(led_, factor, led_small_);
+  SubtractAmbientDownsample(frames.ambient, frames.laser, frames.led, factor, laser_, led_, led_small_);
+  // 3. Finger separation on the downsampled LED image.
   r.valleys = FindValleys(led_small_, options_.segmentation, mask_);
-  CarveSeams(led_small_, r.valleys, prior_, options_.segmentation, sobel_, r.seams);
+  CarveSeams(led_small_, r.valleys, prior_, options_.segmentation, seam_scratch_, r.seams);
   // 4. Laser line sensing.
   DetectLaserPoints(laser_, r.seams, prior_, factor, K, calibration_.laser_plane, calibration_.laser_origin_cam,
                     &models_, options_.laser, laser_scratch_, r.laser);
@@ -262,7 +270,11 @@ const DigitsResult& DigitsPipeline::Process(const sim::DigitsFrames& frames) {
   r.joints = sim::ForwardKinematics(calibration_.shape, r.ik_pose);  // wrist frame
   r.ik_pose.world_from_hand = world_from_hand;
   r.fk_pose.world_from_hand = world_from_hand;
-  previous_gesture_ = ClassifyGestureOnPath(r.fk, r.ik_pose, gestures_, previous_gesture_, options_.gestures);
+  GestureFeatures point;
+  previous_gesture_ = ClassifyGestureOnPath(r.fk, r.ik_pose, gestures_, previous_gesture_, options_.gestures,
+                                            have_gesture_point_ ? &gesture_point_ : nullptr, &point);
+  gesture_point_ = point;
+  have_gesture_point_ = true;
   r.gesture = GestureNames()[static_cast<std::size_t>(previous_gesture_)];
   r.ik_pose.posture = r.gesture;
   r.pinch = PinchAmount(r.joints, options_.gestures);

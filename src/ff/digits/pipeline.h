@@ -44,6 +44,13 @@ struct GestureOptions {
   // label is A up to its middle, B beyond). A hand moving between two postures passes near a
   // third one (open_palm -> pointing passes grasp_large), which a nearest-template rule reports.
   bool transition_aware = true;
+  // ... but not while the hand is still: a frame whose point moved less than this since the
+  // previous frame's (the weighted distance of ClassifyGestureOnPath's space, radians) is held at
+  // a posture, not on its way between two, and takes the nearest template. A biased estimate of
+  // a held posture (a re-mounted device, crossed fingers) lies off every template and path, and
+  // the path from the previous gesture would keep the previous label for as long as it is held.
+  // 0 = the path rule in every frame.
+  double still_motion_rad = 5.0 * M_PI / 180.0;
   // Pinch: 1 when the thumb and index tips touch, 0 beyond this gap, metres.
   double pinch_open_m = 0.06;
   double pinch_closed_m = 0.015;
@@ -75,9 +82,12 @@ std::string ClassifyGestureFromFk(const std::array<DigitAngleEstimate, sim::kNum
                                   const GestureTemplates& templates);
 /// The gesture of one frame from its FK estimates and IK pose (GestureOptions: the joint space and
 /// the transition-aware rule). `previous` is the previous frame's result (an index into
-/// GestureNames(); < 0: none, then the nearest template). Returns an index into GestureNames().
+/// GestureNames(); < 0: none, then the nearest template). `previous_point` (may be null) is the
+/// previous frame's point (GestureOptions::still_motion_rad); `point` (may be null) receives
+/// this frame's. Returns an index into GestureNames().
 int ClassifyGestureOnPath(const std::array<DigitAngleEstimate, sim::kNumFingers>& fk, const sim::HandPose& ik_pose,
-                          const GestureTemplates& templates, int previous, const GestureOptions& options);
+                          const GestureTemplates& templates, int previous, const GestureOptions& options,
+                          const GestureFeatures* previous_point = nullptr, GestureFeatures* point = nullptr);
 /// Continuous pinch in [0, 1] from the thumb / index fingertip distance of the posed skeleton.
 double PinchAmount(const sim::HandJoints& joints, const GestureOptions& options);
 
@@ -119,6 +129,7 @@ class DigitsPipeline {
   void Reset() {
     have_previous_ = false;
     previous_gesture_ = -1;
+    have_gesture_point_ = false;
   }
 
   const DigitsCalibration& calibration() const { return calibration_; }
@@ -137,13 +148,16 @@ class DigitsPipeline {
   GestureTemplates gestures_;
   // Reused buffers.
   Image<uint8_t> laser_, led_, mask_;
-  Image<float> led_small_, sobel_;
+  Image<float> led_small_;
+  SeamScratch seam_scratch_;
   LaserScratch laser_scratch_;
   FingertipScratch tip_scratch_;
   std::array<std::vector<Eigen::Vector3d>, kNumDigits> digit_tips_;  // IK's candidates per digit
   DigitsResult result_;
   bool have_previous_ = false;
   int previous_gesture_ = -1;
+  GestureFeatures gesture_point_{};  // the previous frame's point in the gesture space
+  bool have_gesture_point_ = false;
 };
 
 /// The hand pose of per-digit estimates (angles clamped to the joint limits).
