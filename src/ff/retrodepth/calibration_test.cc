@@ -35,7 +35,9 @@ TEST(Calibration, RecoversTheSimulatedRigAndRectifiesScanlines) {
   CheckerboardOptions board;
   const StereoCalibration c = CalibrateSimulatedRig(rig, board);
   EXPECT_GE(c.views, 16);
-  EXPECT_LT(c.rms_stereo_px, 0.5);
+  // Refined corners (cornerSubPix after the sector-based detector): ~0.08 px here, 0.34 px
+  // with the detector's corners alone.
+  EXPECT_LT(c.rms_stereo_px, 0.15);
   EXPECT_NEAR(c.left.fx, rig.left_intrinsics().fx, 0.01 * rig.left_intrinsics().fx);
   EXPECT_NEAR(c.right.fx, rig.right_intrinsics().fx, 0.01 * rig.right_intrinsics().fx);
   EXPECT_NEAR(c.left.cx, rig.left_intrinsics().cx, 4);
@@ -51,7 +53,7 @@ TEST(Calibration, RecoversTheSimulatedRigAndRectifiesScanlines) {
     EXPECT_NEAR(l.y(), r.y(), 0.3) << p.transpose();  // same scanline
     // Disparity gives the depth in the rectified frame: z = f B / d.
     const double z_rect = (c.rect_from_left * p).z();
-    EXPECT_NEAR(c.DepthFromDisparity(l.x() - r.x()), z_rect, 0.01 * z_rect) << p.transpose();
+    EXPECT_NEAR(c.DepthFromDisparity(l.x() - r.x()), z_rect, 0.004 * z_rect) << p.transpose();
   }
   // JSON round trip.
   const StereoCalibration back = CalibrationFromJson(CalibrationToJson(c), "test");
