@@ -54,15 +54,7 @@ void CastRect(const sim::SceneTracer& tracer, const Rigid3d& world_from_rect, co
     const int k = std::min(i, n - 1);
     const Eigen::Vector3f d = R * Eigen::Vector3f(static_cast<float>((u[k] - K.cx) / K.fx),
                                                   static_cast<float>((v[k] - K.cy) / K.fy), 1.f);
-    rays.valid[i] = i < n ? -1 : 0;
-    rays.ox[i] = o.x();
-    rays.oy[i] = o.y();
-    rays.oz[i] = o.z();
-    rays.dx[i] = d.x();
-    rays.dy[i] = d.y();
-    rays.dz[i] = d.z();
-    rays.tnear[i] = 0;
-    rays.tfar[i] = std::numeric_limits<float>::infinity();
+    rays.Set(i, o, d, i < n);
   }
   tracer.Intersect16(rays, hits);
   sim::HitInfo info;

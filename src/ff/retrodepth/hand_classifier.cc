@@ -126,15 +126,7 @@ std::vector<Eigen::Vector3f> ProjectHandContour(const sim::SceneTracer& tracer,
         const int x = xs + std::min(i, n - 1);
         const Eigen::Vector3f d = R * Eigen::Vector3f(static_cast<float>((x - K.cx) / K.fx),
                                                       static_cast<float>((y - K.cy) / K.fy), 1.f);
-        rays.valid[i] = i < n ? -1 : 0;
-        rays.ox[i] = o.x();
-        rays.oy[i] = o.y();
-        rays.oz[i] = o.z();
-        rays.dx[i] = d.x();
-        rays.dy[i] = d.y();
-        rays.dz[i] = d.z();
-        rays.tnear[i] = 0;
-        rays.tfar[i] = std::numeric_limits<float>::infinity();
+        rays.Set(i, o, d, i < n);
       }
       tracer.Intersect16(rays, hits);
       for (int i = 0; i < n; ++i) {

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "ff/core/parallel.h"
 
@@ -60,16 +59,7 @@ void DepthCamera::Render(const SceneTracer& tracer, const Rigid3d& world_from_ca
     for (int x0 = 0; x0 < w; x0 += 16) {
       for (int i = 0; i < 16; ++i) {
         const int x = x0 + i;
-        rays.valid[i] = x < w ? -1 : 0;
-        const Eigen::Vector3f d = R * ray_row[std::min(x, w - 1)];
-        rays.ox[i] = o.x();
-        rays.oy[i] = o.y();
-        rays.oz[i] = o.z();
-        rays.dx[i] = d.x();
-        rays.dy[i] = d.y();
-        rays.dz[i] = d.z();
-        rays.tnear[i] = 0.f;
-        rays.tfar[i] = std::numeric_limits<float>::infinity();
+        rays.Set(i, o, R * ray_row[std::min(x, w - 1)], x < w);
       }
       tracer.Intersect16(rays, hits);
       for (int i = 0; i < 16 && x0 + i < w; ++i) {

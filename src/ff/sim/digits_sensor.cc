@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <limits>
 #include <unordered_map>
 
 #include "ff/core/error.h"
@@ -242,15 +241,7 @@ void DigitsSensor::Render(const SceneTracer& tracer, const Rigid3d& world_from_h
         // Occlusion toward the laser: a shadow ray from the surface to the laser origin.
         const Eigen::Vector3f pw = cam_o + R * p + 1e-4f * n_world;
         const Eigen::Vector3f dw = laser_world - pw;
-        rays.valid[lanes] = -1;
-        rays.ox[lanes] = pw.x();
-        rays.oy[lanes] = pw.y();
-        rays.oz[lanes] = pw.z();
-        rays.dx[lanes] = dw.x();
-        rays.dy[lanes] = dw.y();
-        rays.dz[lanes] = dw.z();
-        rays.tnear[lanes] = 1e-3f;
-        rays.tfar[lanes] = 0.999f;
+        rays.Set(lanes, pw, dw, true, 1e-3f, 0.999f);
         lane_x[lanes] = x;
         if (++lanes == 16) flush();
       }

@@ -267,18 +267,7 @@ void IrStereoRig::RenderCamera(const SceneTracer& tracer, const Rigid3d& world_f
     const float reflectance = info.material ? info.material->ir_reflectance : skin;
     return diffuse_gain * reflectance * cos_in * inv_d2;
   };
-  auto set_lane = [&](RayPacket16& packet, int i, const Vector3f& ray) {
-    const Vector3f d = R * ray;
-    packet.valid[i] = -1;
-    packet.ox[i] = o.x();
-    packet.oy[i] = o.y();
-    packet.oz[i] = o.z();
-    packet.dx[i] = d.x();
-    packet.dy[i] = d.y();
-    packet.dz[i] = d.z();
-    packet.tnear[i] = 0.f;
-    packet.tfar[i] = std::numeric_limits<float>::infinity();
-  };
+  auto set_lane = [&](RayPacket16& packet, int i, const Vector3f& ray) { packet.Set(i, o, R * ray, true); };
 
   // Every subsample's radiance and what it hit (kept per thread between calls: no allocation
   // per frame once the first frame has sized them).

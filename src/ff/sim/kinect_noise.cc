@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
@@ -59,19 +58,11 @@ void ApplyKinectNoise(const SceneTracer& tracer, const DepthCamera& camera,
       for (int i = 0; i < 16; ++i) {
         const int x = x0 + i;
         const float z = x < w ? z_row[x] : 0.f;
-        rays.valid[i] = z > 0 ? -1 : 0;
         const Eigen::Vector3f p = o + R * (camera.ray(std::min(x, w - 1), y) * z);
         const Eigen::Vector3f d = p - emitter;
-        rays.ox[i] = emitter.x();
-        rays.oy[i] = emitter.y();
-        rays.oz[i] = emitter.z();
-        rays.dx[i] = d.x();
-        rays.dy[i] = d.y();
-        rays.dz[i] = d.z();
-        rays.tnear[i] = 0.f;
         // Stop short of the surface itself (relative 1e-3, at least 1 mm of the segment).
         const float len = d.norm();
-        rays.tfar[i] = len > 0 ? std::max(0.f, 1.f - std::max(1e-3f, 0.001f / len)) : 0.f;
+        rays.Set(i, emitter, d, z > 0, 0.f, len > 0 ? std::max(0.f, 1.f - std::max(1e-3f, 0.001f / len)) : 0.f);
       }
       tracer.Occluded16(rays, occluded);
       for (int i = 0; i < 16 && x0 + i < w; ++i) sh[x0 + i] = static_cast<uint8_t>(occluded[i]);

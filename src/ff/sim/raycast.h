@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -38,6 +39,20 @@ struct RayPacket16 {
   alignas(64) float ox[16], oy[16], oz[16];
   alignas(64) float dx[16], dy[16], dz[16];
   alignas(64) float tnear[16], tfar[16];
+
+  /// Lane i: the ray o + t d for t in [t_near, t_far], valid or not.
+  void Set(int i, const Eigen::Vector3f& o, const Eigen::Vector3f& d, bool lane_valid, float t_near = 0.f,
+           float t_far = std::numeric_limits<float>::infinity()) {
+    valid[i] = lane_valid ? -1 : 0;
+    ox[i] = o.x();
+    oy[i] = o.y();
+    oz[i] = o.z();
+    dx[i] = d.x();
+    dy[i] = d.y();
+    dz[i] = d.z();
+    tnear[i] = t_near;
+    tfar[i] = t_far;
+  }
 };
 
 /// Results of Intersect16: t (infinity on a miss) and the raw ids/normal to decode.
