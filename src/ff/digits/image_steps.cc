@@ -120,24 +120,34 @@ void SubtractAmbient(const Image<uint8_t>& ambient, const Image<uint8_t>& laser,
   }
 }
 
+namespace {
+
+// Output row y of the box average by `factor`: the block of `factor` source rows summed per
+// column (16-bit: at most 16 x 16 x 255), kBoxChunk output columns at a time, then the boxes.
+void BoxBlockRow(const Image<uint8_t>& src, int y, int factor, float* out_row) {
+  const int w = src.width() / factor;
+  const float inv = 1.f / static_cast<float>(factor * factor);
+  uint16_t col[kBoxChunk * 16];
+  for (int x0 = 0; x0 < w; x0 += kBoxChunk) {
+    const int n = std::min(kBoxChunk, w - x0), nf = n * factor;
+    for (int dy = 0; dy < factor; ++dy) {
+      const uint8_t* r = src.row(y * factor + dy) + x0 * factor;
+      if (dy == 0)
+        for (int i = 0; i < nf; ++i) col[i] = r[i];
+      else
+        for (int i = 0; i < nf; ++i) col[i] = static_cast<uint16_t>(col[i] + r[i]);
+    }
+    BoxRow(col, n, factor, inv, out_row + x0);
+  }
+}
+
+}  // namespace
+
 void DownsampleLed(const Image<uint8_t>& led, int factor, Image<float>& out) {
   CheckFactor(led, factor);
   const int w = led.width() / factor, h = led.height() / factor;
   out.resize(w, h);
-  const float inv = 1.f / static_cast<float>(factor * factor);
-  uint16_t col[kBoxChunk * 16];
-  for (int y = 0; y < h; ++y)
-    for (int x0 = 0; x0 < w; x0 += kBoxChunk) {
-      const int n = std::min(kBoxChunk, w - x0), nf = n * factor;
-      for (int dy = 0; dy < factor; ++dy) {
-        const uint8_t* r = led.row(y * factor + dy) + x0 * factor;
-        if (dy == 0)
-          for (int i = 0; i < nf; ++i) col[i] = r[i];
-        else
-          for (int i = 0; i < nf; ++i) col[i] = static_cast<uint16_t>(col[i] + r[i]);
-      }
-      BoxRow(col, n, factor, inv, out.row(y) + x0);
-    }
+  for (int y = 0; y < h; ++y) BoxBlockRow(led, y, factor, out.row(y));
 }
 
 void SubtractAmbientDownsample(const Image<uint8_t>& ambient, const Image<uint8_t>& laser, const Image<uint8_t>& led,
@@ -150,27 +160,15 @@ void SubtractAmbientDownsample(const Image<uint8_t>& ambient, const Image<uint8_
   led_out.resize(W, ambient.height());
   const int w = W / factor, h = ambient.height() / factor;
   led_small.resize(w, h);
-  const float inv = 1.f / static_cast<float>(factor * factor);
-  uint16_t col[kBoxChunk * 16];
   for (int y = 0; y < h; ++y) {
-    // One block of `factor` rows: both subtractions row by row (still in cache), the LED rows
-    // summed per column, then the boxes.
+    // One block of `factor` rows: both subtractions row by row (still in cache), then the
+    // boxes of the LED rows.
     for (int dy = 0; dy < factor; ++dy) {
       const int yy = y * factor + dy;
       SubtractSaturated(laser.row(yy), ambient.row(yy), laser_out.row(yy), W);
       SubtractSaturated(led.row(yy), ambient.row(yy), led_out.row(yy), W);
     }
-    for (int x0 = 0; x0 < w; x0 += kBoxChunk) {
-      const int n = std::min(kBoxChunk, w - x0), nf = n * factor;
-      for (int dy = 0; dy < factor; ++dy) {
-        const uint8_t* r = led_out.row(y * factor + dy) + x0 * factor;
-        if (dy == 0)
-          for (int i = 0; i < nf; ++i) col[i] = r[i];
-        else
-          for (int i = 0; i < nf; ++i) col[i] = static_cast<uint16_t>(col[i] + r[i]);
-      }
-      BoxRow(col, n, factor, inv, led_small.row(y) + x0);
-    }
+    BoxBlockRow(led_out, y, factor, led_small.row(y));
   }
 }
 
