@@ -4,24 +4,25 @@
 //
 // The room (`sim:room`, exact depth) is fused from its first 30 frames; its surface voxels
 // become the static particles and 20,000 dynamic particles are dropped over the desk and the
-// floor around it. Measured (S: sub-steps per Step(), 8 = ParticleOptions defaults, 4 = softer
-// and cheaper; M: 0 = neighbour lists rebuilt every sub-step and no sleeping (the plain DEM),
-// 1 = lists with the default skin, 2 = lists and sleeping (the defaults), 3 = the soft contact
-// solver (ParticleOptions::Soft(): implicit soft contacts, 4 Jacobi iterations and a relax pass
-// per sub-step, lists and sleeping) at S = 2 sub-steps, spring 2500 (S = 4: spring 10000)):
+// floor around it. Measured (S: sub-steps per Step(), 8 = ParticleOptions defaults, 7 = the same
+// contacts with longer sub-steps, 4 = softer and cheaper; M: 0 = neighbour lists rebuilt every
+// sub-step and no sleeping (the plain DEM), 1 = lists with the default skin, 2 = lists and
+// sleeping (the defaults), 3 = the soft contact solver (ParticleOptions::Soft(): implicit soft
+// contacts, 4 Jacobi iterations and a relax pass per sub-step, lists and sleeping) at S = 2
+// sub-steps, spring 2500 (S = 4: spring 10000)):
 //   BM_StaticExtraction       surface voxels of the fused volume -> static particles
 //   BM_SetStatic              binning them into the physics grid (sort)
 //   BM_PhysicsStep/S/M        one Step() (1/30 s of simulation) from 1.5 s after the drop, when
 //                             the heap has landed but still moves (the busiest state)
 //   BM_Drop/S/M               the first 10 s after the drop (300 Step()s: falling, landing,
 //                             settling) as one run; counters split it into 0-2 s and 5-10 s
-//   BM_HandSweep/8/2          2 s of a kinematic "hand" (a 60 x 10 cm patch of foreground
+//   BM_HandSweep/S/M          2 s of a kinematic "hand" (a 60 x 10 cm patch of foreground
 //                             points) sweeping through the settled heap on the desk at 0.4 m/s
 //   BM_TrackingOnly           one sim frame through fusion::Pipeline (the reference)
-//   BM_TrackingPlusPhysics/M/C  one frame through the Pipeline and one Step() (8 sub-steps; 2
-//                             for M = 3) per iteration over the 10 s drop window; C = 1 runs
-//                             the Step() on a second thread while the Pipeline runs (both use
-//                             both cores)
+//   BM_TrackingPlusPhysics/M/C  one frame through the Pipeline and one Step() (the default 8
+//                             sub-steps; 2 for M = 3) per iteration over the 10 s drop window;
+//                             C = 1 runs the Step() on a second thread while the Pipeline runs
+//                             (both use both cores)
 //   BM_TrackingPlusHand/M/C   the same over the hand sweep
 // Frames 30..89 are rendered once up front and replayed back and forth (30..89..30), so the
 // camera moves continuously and rendering is not timed. Gravity is the scene's -z rotated
@@ -55,6 +56,7 @@ using Eigen::Vector3f;
 constexpr int kFusedFrames = 30;
 constexpr int kReplayFrames = 60;
 constexpr int kDynamic = 20000;
+const int kDefaultSubsteps = particles::ParticleOptions().substeps;
 constexpr int kLandingSteps = 45;  // 1.5 s: the heap has landed and spread
 
 struct Room {
@@ -130,9 +132,10 @@ Room& GetRoom() {
     return;                                \
   }
 
-// Sub-steps per Step(): 8 = the ParticleOptions defaults; 4 = a softer, cheaper setting that
-// keeps Check()'s stability bounds (spring 2500 1/s^2: a resting particle sinks 4 mm; terminal
-// speed 0.45 m/s). Mode: 0 = plain DEM (lists rebuilt every sub-step, no sleeping), 1 = lists
+// Sub-steps per Step(): 8 = the ParticleOptions defaults, 7 = the same contacts with h = 4.8
+// instead of 4.2 ms (still within Check()'s bounds); 4 = a softer, cheaper setting that keeps
+// Check()'s stability bounds (spring 2500 1/s^2: a resting particle sinks 4 mm; terminal speed
+// 0.45 m/s). Mode: 0 = plain DEM (lists rebuilt every sub-step, no sleeping), 1 = lists
 // with the default skin, no sleeping, 2 = the defaults (lists and sleeping).
 particles::ParticleOptions Configure(particles::ParticleOptions o, int substeps, int mode) {
   if (mode == 3) {
@@ -146,8 +149,8 @@ particles::ParticleOptions Configure(particles::ParticleOptions o, int substeps,
     o.spring = soft.spring * static_cast<float>(substeps * substeps) / 4;
     return o;
   }
+  o.substeps = substeps;  // 8 (the defaults) and 7: the defaults' contacts
   if (substeps == 4) {
-    o.substeps = 4;
     o.spring = 2500;
     o.damping = 12;
     o.shear = 2;
@@ -216,7 +219,7 @@ double ProcessCpuMs() {
   return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
 }
 
-// With FF_PARTICLES_PNG=FILE set, BM_PhysicsStep/8 writes the final particle state seen from
+// With FF_PARTICLES_PNG=FILE set, BM_PhysicsStep/8/2 writes the final particle state seen from
 // the tracked camera: the Phong-shaded model (raycast) with the dynamic particles drawn as
 // shaded discs, occluded by the model where it is nearer (Figure 5.7 / 5.13 right).
 void RenderParticles(const Room& room, const particles::ParticleSystem& sys, const std::string& path) {
@@ -293,7 +296,7 @@ void BM_PhysicsStep(benchmark::State& state) {
   const int64_t rebuilds0 = sys->neighbour_rebuilds();
   for (auto _ : state) sys->Step();
   const char* png = std::getenv("FF_PARTICLES_PNG");
-  if (png && state.range(0) == 8 && state.range(1) == 2) RenderParticles(room, *sys, png);
+  if (png && state.range(0) == kDefaultSubsteps && state.range(1) == 2) RenderParticles(room, *sys, png);
   PhysicsCounters(state, *sys, state.iterations(), sys->neighbour_rebuilds() - rebuilds0);
 }
 BENCHMARK(BM_PhysicsStep)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})->Args({2, 3})
@@ -327,7 +330,7 @@ void BM_Drop(benchmark::State& state) {
   state.counters["cpu_ms_per_step_0_2s"] = early_cpu / (60 * runs);
   state.counters["cpu_ms_per_step_5_10s"] = late_cpu / (150 * runs);
 }
-BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})->Args({2, 3})->Args({4, 3})
+BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({7, 2})->Args({4, 2})->Args({2, 3})->Args({4, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 // One iteration = the 2 s hand sweep through the settled heap.
@@ -373,10 +376,28 @@ void BM_TrackingOnly(benchmark::State& state) {
   FF_NEED_ROOM(state);
   fusion::Pipeline pipeline = *room.pipeline;  // a copy: each benchmark starts from the fused model
   int64_t i = 0, lost = 0;
+  fusion::StageTimes sum;
+  double bricks_free = 0, bricks_swept = 0, quads_swept = 0;
   for (auto _ : state) {
     const fusion::FrameResult r = pipeline.process(ReplayFrame(room, i++));
     lost += r.tracking.state != fusion::TrackingState::kTracked;
+    sum.preprocess_ms += r.times.preprocess_ms;
+    sum.track_ms += r.times.track_ms;
+    sum.integrate_ms += r.times.integrate_ms;
+    sum.raycast_ms += r.times.raycast_ms;
+    bricks_free += r.integration.bricks_free;
+    bricks_swept += r.integration.bricks_swept;
+    quads_swept += r.integration.quads_swept;
   }
+  // Per frame: wall ms of the pipeline's stages, and how the integration treated the bricks.
+  const double n = static_cast<double>(std::max<int64_t>(1, state.iterations()));
+  state.counters["bricks_free"] = bricks_free / n;
+  state.counters["bricks_swept"] = bricks_swept / n;
+  state.counters["quads_swept"] = quads_swept / n;
+  state.counters["preprocess_ms"] = sum.preprocess_ms / n;
+  state.counters["track_ms"] = sum.track_ms / n;
+  state.counters["integrate_ms"] = sum.integrate_ms / n;
+  state.counters["raycast_ms"] = sum.raycast_ms / n;
   state.counters["frames/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
                                                   benchmark::Counter::kIsRate);
   state.counters["lost_frames"] = static_cast<double>(lost);
@@ -434,7 +455,7 @@ void BM_TrackingPlusPhysics(benchmark::State& state) {
   FF_NEED_ROOM(state);
   fusion::Pipeline pipeline = *room.pipeline;  // a copy: each benchmark starts from the fused model
   const int mode = static_cast<int>(state.range(0));
-  auto sys = DroppedSystem(room, mode == 3 ? 2 : 8, mode);
+  auto sys = DroppedSystem(room, mode == 3 ? 2 : kDefaultSubsteps, mode);
   TrackAndStep(state, pipeline, *sys, state.range(1) != 0, [](int64_t) {});
 }
 BENCHMARK(BM_TrackingPlusPhysics)->Args({2, 0})->Args({2, 1})->Args({3, 0})->Args({3, 1})
@@ -445,7 +466,7 @@ void BM_TrackingPlusHand(benchmark::State& state) {
   FF_NEED_ROOM(state);
   fusion::Pipeline pipeline = *room.pipeline;
   const int mode = static_cast<int>(state.range(0));
-  particles::ParticleSystem sys = SettledSystem(room, mode == 3 ? 2 : 8, mode);
+  particles::ParticleSystem sys = SettledSystem(room, mode == 3 ? 2 : kDefaultSubsteps, mode);
   TrackAndStep(state, pipeline, sys, state.range(1) != 0,
                [&](int64_t i) { MoveHand(room, static_cast<int>(i), sys); });
 }

@@ -109,7 +109,8 @@ TEST(Integrate, BrickBoundsSweepIsBitIdenticalToTheDenseSweep) {
   std::mt19937 rng(7);
   std::normal_distribution<float> noise(0.0f, 0.004f);
   std::uniform_int_distribution<int> hole(0, 19);
-  std::size_t untouched = 0, free = 0, swept = 0;
+  std::size_t untouched = 0, free = 0, swept = 0, quads_untouched = 0, quads_free = 0,
+              quads_swept = 0;
   for (int f = 0; f < 10; ++f) {
     const Eigen::Matrix3d R =
         Eigen::AngleAxisd(0.03 * f, Eigen::Vector3d::UnitY()).toRotationMatrix();
@@ -130,6 +131,10 @@ TEST(Integrate, BrickBoundsSweepIsBitIdenticalToTheDenseSweep) {
     untouched += b.bricks_untouched;
     free += b.bricks_free;
     swept += b.bricks_swept;
+    quads_untouched += b.quads_untouched;
+    quads_free += b.quads_free;
+    quads_swept += b.quads_swept;
+    EXPECT_EQ(b.quads_untouched + b.quads_free + b.quads_swept, 4 * b.bricks_swept);
   }
   ASSERT_EQ(dense.num_voxels(), bricks.num_voxels());
   std::size_t differ = 0, seen = 0;
@@ -147,10 +152,14 @@ TEST(Integrate, BrickBoundsSweepIsBitIdenticalToTheDenseSweep) {
         blocks_differ += dense.block_occupied(i, j, k) != bricks.block_occupied(i, j, k);
   EXPECT_EQ(blocks_differ, 0);
   EXPECT_GT(dense.NumOccupiedBlocks(), 100u);
-  // Every case ran: skipped bricks, free-space bricks and bricks swept voxel by voxel.
+  // Every case ran: skipped bricks, free-space bricks, bricks bounded again by quads, and
+  // their quads skipped, updated as free space and swept voxel by voxel.
   EXPECT_GT(untouched, 0u);
   EXPECT_GT(free, 0u);
   EXPECT_GT(swept, 0u);
+  EXPECT_GT(quads_untouched, 0u);
+  EXPECT_GT(quads_free, 0u);
+  EXPECT_GT(quads_swept, 0u);
 }
 
 TEST(Raycast, CrossingGradientMatchesTrilinearCentralDifferences) {

@@ -275,9 +275,39 @@ void IntegrateFreeBrick(uint32_t* brick, int max_weight) {
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
   }
 }
+// The same for the 16 columns (8 voxels each) of one quad of a brick: columns li0..li0+3 by
+// lj0..lj0+3.
+void IntegrateFreeQuad(uint32_t* brick, int li0, int lj0, int max_weight) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256i maxw = _mm256_set1_epi32(max_weight);
+  constexpr int B = TsdfVolume::kBlockSize;
+  for (int li = li0; li < li0 + B / 2; ++li)
+    for (int lj = lj0; lj < lj0 + B / 2; ++lj) {
+      uint32_t* run = brick + (li * B + lj) * B;
+      const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
+      const __m256i packed = RunningAverage8(old, one, maxw);
+      if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
+    }
+}
 constexpr bool kHaveFreeBrick = true;
+
+// The smallest and the largest of eight lanes.
+inline float HorizontalMin(__m256 a) {
+  __m128 m = _mm_min_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+  m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+  m = _mm_min_ss(m, _mm_shuffle_ps(m, m, 1));
+  return _mm_cvtss_f32(m);
+}
+inline float HorizontalMax(__m256 a) {
+  __m128 m = _mm_max_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+  m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+  m = _mm_max_ss(m, _mm_shuffle_ps(m, m, 1));
+  return _mm_cvtss_f32(m);
+}
 #else
 void IntegrateFreeBrick(uint32_t*, int) {}
+void IntegrateFreeQuad(uint32_t*, int, int, int) {}
 constexpr bool kHaveFreeBrick = false;  // the scalar build sweeps every brick per column
 #endif
 
@@ -322,9 +352,89 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   const Eigen::Vector3f ci = R.col(0) * (vs * (B - 1)), cj = R.col(1) * (vs * (B - 1)),
                         ck = R.col(2) * (vs * (B - 1));
 
+  // The same for a quad's 4 x 4 columns.
+  const Eigen::Vector3f qi = R.col(0) * (vs * (B / 2 - 1)), qj = R.col(1) * (vs * (B / 2 - 1));
+
+  // What the frame does to the box of voxel centres p0 + a ei + b ej + c ek (a, b, c in [0, 1];
+  // camera frame), decided from bounds: kUntouched when no voxel can change, kFree when every
+  // voxel is in the frustum (`in_frustum`), sees a valid pixel and lies in free space, else
+  // kMixed.
+  const auto Classify = [&](const Eigen::Vector3f& p0, const Eigen::Vector3f& ei,
+                            const Eigen::Vector3f& ej, const Eigen::Vector3f& ek,
+                            bool in_frustum) {
+    // Bounds of the voxel centres in the camera frame and in the image (from the box's eight
+    // corners: the margins below absorb the rounding).
+    float zmin, zmax, umin, umax, vmin, vmax;
+#if defined(__AVX2__) && defined(__FMA__)
+    {
+      // Corner c = p0 + (c & 1) ei + (c >> 1 & 1) ej + (c >> 2) ek in lane c.
+      const __m256 m1 = _mm256_setr_ps(0, 1, 0, 1, 0, 1, 0, 1);
+      const __m256 m2 = _mm256_setr_ps(0, 0, 1, 1, 0, 0, 1, 1);
+      const __m256 m4 = _mm256_setr_ps(0, 0, 0, 0, 1, 1, 1, 1);
+      const auto axis = [&](int a) {
+        return _mm256_fmadd_ps(m4, _mm256_set1_ps(ek[a]),
+                               _mm256_fmadd_ps(m2, _mm256_set1_ps(ej[a]),
+                                               _mm256_fmadd_ps(m1, _mm256_set1_ps(ei[a]),
+                                                               _mm256_set1_ps(p0[a]))));
+      };
+      const __m256 X = axis(0), Y = axis(1), Z = axis(2);
+      zmin = HorizontalMin(Z);
+      if (!(zmin > kNear * 0.5f)) return BrickCase::kMixed;
+      zmax = HorizontalMax(Z);
+      const __m256 inv_z = _mm256_div_ps(_mm256_set1_ps(1.0f), Z);
+      const __m256 U = _mm256_fmadd_ps(_mm256_mul_ps(_mm256_set1_ps(fx), X), inv_z, _mm256_set1_ps(cx));
+      const __m256 V = _mm256_fmadd_ps(_mm256_mul_ps(_mm256_set1_ps(fy), Y), inv_z, _mm256_set1_ps(cy));
+      umin = HorizontalMin(U);
+      umax = HorizontalMax(U);
+      vmin = HorizontalMin(V);
+      vmax = HorizontalMax(V);
+    }
+#else
+    zmin = std::numeric_limits<float>::infinity();
+    zmax = -zmin;
+    umin = zmin, umax = -zmin, vmin = zmin, vmax = -zmin;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Eigen::Vector3f p = p0 + ((corner & 1) ? ei : Eigen::Vector3f::Zero()) +
+                                ((corner & 2) ? ej : Eigen::Vector3f::Zero()) +
+                                ((corner & 4) ? ek : Eigen::Vector3f::Zero());
+      zmin = std::min(zmin, p.z());
+      zmax = std::max(zmax, p.z());
+      const float inv_z = 1.0f / p.z();
+      const float u = fx * p.x() * inv_z + cx, v = fy * p.y() * inv_z + cy;
+      umin = std::min(umin, u);
+      umax = std::max(umax, u);
+      vmin = std::min(vmin, v);
+      vmax = std::max(vmax, v);
+    }
+    if (!(zmin > kNear * 0.5f)) return BrickCase::kMixed;
+#endif
+    // Pixels the voxels can project to (one pixel of margin), clipped to the image.
+    const int u0 = std::max(0, static_cast<int>(std::floor(umin + 0.5f)) - 1);
+    const int u1 = std::min(w - 1, static_cast<int>(std::floor(umax + 0.5f)) + 1);
+    const int v0 = std::max(0, static_cast<int>(std::floor(vmin + 0.5f)) - 1);
+    const int v1 = std::min(h - 1, static_cast<int>(std::floor(vmax + 0.5f)) + 1);
+    if (u0 > u1 || v0 > v1) return BrickCase::kUntouched;  // in-frustum voxels project inside
+    float dmin = std::numeric_limits<float>::infinity(), dmax = 0;
+    int invalid = 0;
+    for (int ty = v0 >> kTileShift; ty <= (v1 >> kTileShift); ++ty)
+      for (int tx = u0 >> kTileShift; tx <= (u1 >> kTileShift); ++tx) {
+        const DepthTile& t = tile[static_cast<std::size_t>(ty) * tiles_x + tx];
+        dmin = std::min(dmin, t.min_d);
+        dmax = std::max(dmax, t.max_d);
+        invalid |= t.invalid;
+      }
+    // No valid measurement, or every voxel more than mu behind it: nothing updates.
+    if (dmax <= 0 || dmax < zmin - mu - kDepthMargin) return BrickCase::kUntouched;
+    // Every voxel in the frustum and in free space.
+    if (kHaveFreeBrick && !invalid && dmin > zmax + free_sdf && in_frustum) return BrickCase::kFree;
+    return BrickCase::kMixed;
+  };
+
   std::size_t visited = 0, untouched = 0, free = 0, swept = 0;
+  std::size_t quads_untouched = 0, quads_free = 0, quads_swept = 0;
   // One x-row of bricks per task, so no two threads mark the same occupancy block.
-#pragma omp parallel for schedule(dynamic, 1) reduction(+ : visited, untouched, free, swept)
+#pragma omp parallel for schedule(dynamic, 1) \
+    reduction(+ : visited, untouched, free, swept, quads_untouched, quads_free, quads_swept)
   for (int bi = 0; bi < bdims.x(); ++bi) {
     ColumnParams cols[B * B];
     int col_k0[B * B], col_k1[B * B];
@@ -354,54 +464,29 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
           min_k1 = std::min(min_k1, k1);
         }
       if (max_k1 < 0) continue;  // the whole brick column lies outside the frustum
+      // The same frustum bounds per quad of the brick column (columns li0..li0+3 by
+      // lj0..lj0+3, quad q: li0 = 4 (q & 1), lj0 = 4 (q >> 1)).
+      int quad_max_k0[4], quad_min_k1[4];
+      for (int q = 0; q < 4; ++q) {
+        quad_max_k0[q] = -1;
+        quad_min_k1[q] = std::numeric_limits<int>::max();
+        for (int li = (q & 1) * B / 2; li < ((q & 1) + 1) * B / 2; ++li)
+          for (int lj = (q >> 1) * B / 2; lj < ((q >> 1) + 1) * B / 2; ++lj) {
+            const int c = li * B + lj;
+            if (col_k0[c] > col_k1[c]) {
+              quad_max_k0[q] = std::numeric_limits<int>::max();
+              quad_min_k1[q] = -1;
+            } else {
+              quad_max_k0[q] = std::max(quad_max_k0[q], col_k0[c]);
+              quad_min_k1[q] = std::min(quad_min_k1[q], col_k1[c]);
+            }
+          }
+      }
       uint8_t* blocks = volume.block_column(bi * B, bj * B);
       for (int bk = min_k0 / B; bk <= max_k1 / B; ++bk) {
         const int kb0 = bk * B, kb1 = kb0 + B - 1;
-        // Bounds of the brick's voxel centres in the camera frame and in the image.
         const Eigen::Vector3f p0 = cam_from_world * volume.VoxelCenter(bi * B, bj * B, kb0);
-        float zmin = std::numeric_limits<float>::infinity(), zmax = -zmin;
-        float umin = zmin, umax = -zmin, vmin = zmin, vmax = -zmin;
-        for (int corner = 0; corner < 8; ++corner) {
-          const Eigen::Vector3f p = p0 + ((corner & 1) ? ci : Eigen::Vector3f::Zero()) +
-                                    ((corner & 2) ? cj : Eigen::Vector3f::Zero()) +
-                                    ((corner & 4) ? ck : Eigen::Vector3f::Zero());
-          zmin = std::min(zmin, p.z());
-          zmax = std::max(zmax, p.z());
-          const float inv_z = 1.0f / p.z();
-          const float u = fx * p.x() * inv_z + cx, v = fy * p.y() * inv_z + cy;
-          umin = std::min(umin, u);
-          umax = std::max(umax, u);
-          vmin = std::min(vmin, v);
-          vmax = std::max(vmax, v);
-        }
-        BrickCase what = BrickCase::kMixed;
-        if (zmin > kNear * 0.5f) {
-          // Pixels the voxels can project to (one pixel of margin), clipped to the image.
-          const int u0 = std::max(0, static_cast<int>(std::floor(umin + 0.5f)) - 1);
-          const int u1 = std::min(w - 1, static_cast<int>(std::floor(umax + 0.5f)) + 1);
-          const int v0 = std::max(0, static_cast<int>(std::floor(vmin + 0.5f)) - 1);
-          const int v1 = std::min(h - 1, static_cast<int>(std::floor(vmax + 0.5f)) + 1);
-          if (u0 > u1 || v0 > v1) {
-            what = BrickCase::kUntouched;  // in-frustum voxels project inside the image
-          } else {
-            float dmin = std::numeric_limits<float>::infinity(), dmax = 0;
-            int invalid = 0;
-            for (int ty = v0 >> kTileShift; ty <= (v1 >> kTileShift); ++ty)
-              for (int tx = u0 >> kTileShift; tx <= (u1 >> kTileShift); ++tx) {
-                const DepthTile& t = tile[static_cast<std::size_t>(ty) * tiles_x + tx];
-                dmin = std::min(dmin, t.min_d);
-                dmax = std::max(dmax, t.max_d);
-                invalid |= t.invalid;
-              }
-            if (dmax <= 0 || dmax < zmin - mu - kDepthMargin) {
-              // No valid measurement, or every voxel more than mu behind it: nothing updates.
-              what = BrickCase::kUntouched;
-            } else if (kHaveFreeBrick && !invalid && dmin > zmax + free_sdf && max_k0 <= kb0 &&
-                       min_k1 >= kb1) {
-              what = BrickCase::kFree;  // every voxel in the frustum and in free space
-            }
-          }
-        }
+        BrickCase what = Classify(p0, ci, cj, ck, max_k0 <= kb0 && min_k1 >= kb1);
         if (what == BrickCase::kUntouched) {
           ++untouched;
           continue;
@@ -413,13 +498,33 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
           continue;
         }
         ++swept;
-        for (int c = 0; c < B * B; ++c) {
-          const int k0 = std::max(col_k0[c], kb0), k1 = std::min(col_k1[c], kb1);
-          if (k0 > k1) continue;
-          // Column (li, lj) of the brick starts at offset (li * 8 + lj) * 8; its voxel k sits at
-          // (k >> 3) * kBrickVoxels + (k & 7) from the column's voxel 0.
-          uint32_t* vox = brick + c * B - static_cast<std::ptrdiff_t>(bk) * TsdfVolume::kBrickVoxels;
-          IntegrateColumn(cols[c], dep, vox, TsdfVolume::kBrickVoxels, k0, k1, blocks);
+        // A brick the bounds could not settle: its four quads of 4 x 4 columns (half the
+        // footprint, so their tiles bound the depth more tightly) are bounded the same way,
+        // and only the quads still unsettled are swept voxel by voxel.
+        for (int q = 0; q < 4; ++q) {
+          const int li0 = (q & 1) * B / 2, lj0 = (q >> 1) * B / 2;
+          const Eigen::Vector3f pq = p0 + R.col(0) * (vs * li0) + R.col(1) * (vs * lj0);
+          const BrickCase quad = Classify(pq, qi, qj, ck, quad_max_k0[q] <= kb0 && quad_min_k1[q] >= kb1);
+          if (quad == BrickCase::kUntouched) {
+            ++quads_untouched;
+            continue;
+          }
+          if (quad == BrickCase::kFree) {
+            ++quads_free;
+            IntegrateFreeQuad(brick, li0, lj0, max_weight);
+            continue;
+          }
+          ++quads_swept;
+          for (int li = li0; li < li0 + B / 2; ++li)
+            for (int lj = lj0; lj < lj0 + B / 2; ++lj) {
+              const int c = li * B + lj;
+              const int k0 = std::max(col_k0[c], kb0), k1 = std::min(col_k1[c], kb1);
+              if (k0 > k1) continue;
+              // Column (li, lj) of the brick starts at offset (li * 8 + lj) * 8; its voxel k
+              // sits at (k >> 3) * kBrickVoxels + (k & 7) from the column's voxel 0.
+              uint32_t* vox = brick + c * B - static_cast<std::ptrdiff_t>(bk) * TsdfVolume::kBrickVoxels;
+              IntegrateColumn(cols[c], dep, vox, TsdfVolume::kBrickVoxels, k0, k1, blocks);
+            }
         }
       }
     }
@@ -428,6 +533,9 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   stats.bricks_untouched = untouched;
   stats.bricks_free = free;
   stats.bricks_swept = swept;
+  stats.quads_untouched = quads_untouched;
+  stats.quads_free = quads_free;
+  stats.quads_swept = quads_swept;
   return stats;
 }
 

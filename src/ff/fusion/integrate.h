@@ -9,8 +9,10 @@
 // voxels all lie more than the truncation behind every measurement, or that sees no valid
 // measurement, is left alone; a brick wholly in free space (every pixel valid and far enough
 // behind it) gets the free-space update without the projection and the gather, and is not
-// written back once saturated. Both are exact: the volume ends up bit-identical to the plain
-// per-column sweep's (fusion_test checks this).
+// written back once saturated. A brick that is neither is bounded again as four quads of 4 x 4
+// columns (half its footprint), and only the quads that are neither are swept. All of this is
+// exact: the volume ends up bit-identical to the plain per-column sweep's (fusion_test checks
+// this).
 #pragma once
 
 #include "ff/core/image.h"
@@ -26,7 +28,11 @@ struct IntegrationStats {
   // Bricks (8^3 voxels) the frame reached, by how IntegrateDepth treated them (see above):
   std::size_t bricks_untouched = 0;  // bounds said no voxel changes: skipped
   std::size_t bricks_free = 0;       // wholly in free space: updated without the projection
-  std::size_t bricks_swept = 0;      // swept voxel by voxel (surface, edges, invalid pixels)
+  std::size_t bricks_swept = 0;      // bounded again by quads (surface, edges, invalid pixels)
+  // The quads (4 x 4 columns of 8 voxels) of the swept bricks, by the same bounds:
+  std::size_t quads_untouched = 0;
+  std::size_t quads_free = 0;
+  std::size_t quads_swept = 0;       // swept voxel by voxel
 };
 
 /// Fuses one depth map (metres, 0 = invalid, pinhole `intrinsics`) taken from `world_from_cam`
