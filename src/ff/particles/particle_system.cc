@@ -298,6 +298,96 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
 #endif
 }
 
+// The fast path's contact sums over one run of consecutive slots [b, e) of a set stored as
+// arrays (SoA: X, Y, Z, and velocities VX, VY, VZ or none for a set at rest), the terms of
+// PairAccel: adds them to (ax, ay, az) and calls touched(j, ajx, ajy, ajz) for every slot j
+// that touches (in slot order). Slots with skip[j] set are left out (skip may be null).
+template <typename Touched>
+inline void SoaRun(float px, float py, float pz, float vx, float vy, float vz, const float* X,
+                   const float* Y, const float* Z, const float* VX, const float* VY,
+                   const float* VZ, const uint8_t* skip, uint32_t b, uint32_t e,
+                   const ContactParams& c, float& ax, float& ay, float& az, Touched&& touched) {
+#ifdef __AVX2__
+  const __m256 PX = _mm256_set1_ps(px), PY = _mm256_set1_ps(py), PZ = _mm256_set1_ps(pz);
+  const __m256 UX = _mm256_set1_ps(vx), UY = _mm256_set1_ps(vy), UZ = _mm256_set1_ps(vz);
+  const __m256 diameter = _mm256_set1_ps(c.diameter), diameter2 = _mm256_set1_ps(c.diameter2);
+  const __m256 tiny = _mm256_set1_ps(1e-16f), one = _mm256_set1_ps(1.0f);
+  const __m256 spring = _mm256_set1_ps(c.spring), normal = _mm256_set1_ps(c.damping - c.shear);
+  const __m256 shear = _mm256_set1_ps(c.shear);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  __m256 sx = _mm256_setzero_ps(), sy = _mm256_setzero_ps(), sz = _mm256_setzero_ps();
+  for (uint32_t j = b; j < e; j += 8) {
+    const __m256i valid_i =
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(std::min(e - j, 8u))), lane);
+    const __m256 Xj = _mm256_maskload_ps(X + j, valid_i), Yj = _mm256_maskload_ps(Y + j, valid_i),
+                 Zj = _mm256_maskload_ps(Z + j, valid_i);
+    const __m256 dx = _mm256_sub_ps(Xj, PX), dy = _mm256_sub_ps(Yj, PY), dz = _mm256_sub_ps(Zj, PZ);
+    const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+    __m256 touch = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(d2, diameter2, _CMP_LT_OQ),
+                                               _mm256_cmp_ps(d2, tiny, _CMP_GT_OQ)),
+                                 _mm256_castsi256_ps(valid_i));
+    int mask = _mm256_movemask_ps(touch);
+    if (mask != 0 && skip != nullptr) {
+      for (int l = 0; l < 8; ++l)
+        if ((mask >> l & 1) && skip[j + static_cast<uint32_t>(l)]) mask &= ~(1 << l);
+      const __m256i bits = _mm256_and_si256(_mm256_set1_epi32(mask),
+                                            _mm256_sllv_epi32(_mm256_set1_epi32(1), lane));
+      touch = _mm256_castsi256_ps(_mm256_cmpgt_epi32(bits, _mm256_setzero_si256()));
+    }
+    if (mask == 0) continue;
+    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(one, _mm256_sqrt_ps(d2)));
+    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
+    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, diameter));
+    __m256 rvx, rvy, rvz;  // v_j - v_i
+    if (VX != nullptr) {
+      rvx = _mm256_sub_ps(_mm256_maskload_ps(VX + j, valid_i), UX);
+      rvy = _mm256_sub_ps(_mm256_maskload_ps(VY + j, valid_i), UY);
+      rvz = _mm256_sub_ps(_mm256_maskload_ps(VZ + j, valid_i), UZ);
+    } else {
+      rvx = _mm256_sub_ps(_mm256_setzero_ps(), UX);
+      rvy = _mm256_sub_ps(_mm256_setzero_ps(), UY);
+      rvz = _mm256_sub_ps(_mm256_setzero_ps(), UZ);
+    }
+    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
+    const __m256 fn = _mm256_fmsub_ps(normal, vn, _mm256_mul_ps(spring, overlap));
+    const __m256 sh = _mm256_and_ps(touch, shear);
+    const __m256 fx = _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx));
+    const __m256 fy = _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy));
+    const __m256 fz = _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz));
+    sx = _mm256_add_ps(sx, fx);
+    sy = _mm256_add_ps(sy, fy);
+    sz = _mm256_add_ps(sz, fz);
+    alignas(32) float lx[8], ly[8], lz[8];
+    _mm256_store_ps(lx, fx);
+    _mm256_store_ps(ly, fy);
+    _mm256_store_ps(lz, fz);
+    for (int l = 0; l < 8; ++l)
+      if (mask >> l & 1) touched(j + static_cast<uint32_t>(l), lx[l], ly[l], lz[l]);
+  }
+  alignas(32) float lx[8], ly[8], lz[8];
+  _mm256_store_ps(lx, sx);
+  _mm256_store_ps(ly, sy);
+  _mm256_store_ps(lz, sz);
+  for (int l = 0; l < 8; ++l) {
+    ax += lx[l];
+    ay += ly[l];
+    az += lz[l];
+  }
+#else
+  for (uint32_t j = b; j < e; ++j) {
+    if (skip != nullptr && skip[j]) continue;
+    const Eigen::Vector3f a =
+        PairAccel(px, py, pz, vx, vy, vz, X[j], Y[j], Z[j], VX ? VX[j] : 0.0f, VY ? VY[j] : 0.0f,
+                  VZ ? VZ[j] : 0.0f, c);
+    if (a.isZero(0)) continue;
+    ax += a.x();
+    ay += a.y();
+    az += a.z();
+    touched(j, a.x(), a.y(), a.z());
+  }
+#endif
+}
+
 // A wall on one axis: penetration pen > 0 (radius minus distance to the wall), `a` the axis
 // velocity component, (t1, t2) the tangential components. Equivalent to a pair contact with a
 // body at rest on the other side of the wall.
@@ -536,7 +626,6 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
   fast_list_.reserve(n);
   movers_.reserve(n);
   fast_cells_.resize(n);
-  for (auto* a : {&eax_, &eay_, &eaz_}) a->resize(n);
   fast_table_.Reset(grid_);
   fast_table_.Reserve(options_.max_dynamic);
   if (options_.sleep_speed_mps > 0) {
@@ -955,80 +1044,93 @@ void ParticleSystem::FastPass(float h, bool& woke) {
   }
   fast_table_.Build(fast_cells_.data(), m);
   const uint32_t* fast_order = fast_table_.order();
-  std::fill_n(eax_.begin(), n_, 0.0f);
-  std::fill_n(eay_.begin(), n_, 0.0f);
-  std::fill_n(eaz_.begin(), n_, 0.0f);
-  for (int k = 0; k < m; ++k) {
-    const uint32_t f = fast_list_[k];
-    const float px = x_[f], py = y_[f], pz = z_[f], vx = vx_[f], vy = vy_[f], vz = vz_[f];
-    // As in the listed sub-step, only a particle faster than the sleep speed wakes the
-    // sleeping ones it touches (one put on this path for having moved half the skin may be slow).
-    const bool waker = !sleep_on || vx * vx + vy * vy + vz * vz >= sleep2;
-    Eigen::Vector3f a = Eigen::Vector3f::Zero();
-    // Slow dynamic particles: binned at the last rebuild and within half the skin of it, so
-    // the 27 cells (a diameter plus the skin wide) around the current position hold every one
-    // that can touch. The reaction goes to the slow particle (equal and opposite); a sleeping
-    // one acts as resting and is woken.
-    ForEachNeighbourRun(table_, px, py, pz, [&](uint32_t b, uint32_t e) {
-      for (uint32_t j = b; j < e; ++j) {
-        if (fast_[j]) continue;
-        const Eigen::Vector3f aj =
-            PairAccel(px, py, pz, vx, vy, vz, x_[j], y_[j], z_[j], vx_[j], vy_[j], vz_[j], c);
-        if (aj.isZero(0)) continue;
-        a += aj;
-        if (still_[j] >= sleep_n) {
-          if (waker) {
-            wake_[j] = 1;
-            woke = true;
+  std::atomic<bool> any_woke{false}, slow_enough{false};
+  // In parts of the fast list (as many as the contact pass has): part p puts its reactions on
+  // the slow particles into the contact pass's row p of reactions, so the sums do not depend
+  // on which thread runs which part.
+#pragma omp parallel num_threads(parts_)
+  {
+    const int threads = omp_get_num_threads();
+    for (int part = omp_get_thread_num(); part < parts_; part += threads) {
+      Float4* react = react_.data() + static_cast<std::size_t>(part) * options_.max_dynamic;
+      const int k0 = static_cast<int>(static_cast<int64_t>(m) * part / parts_);
+      const int k1 = static_cast<int>(static_cast<int64_t>(m) * (part + 1) / parts_);
+      for (int k = k0; k < k1; ++k) {
+        const uint32_t f = fast_list_[k];
+        const float px = x_[f], py = y_[f], pz = z_[f], vx = vx_[f], vy = vy_[f], vz = vz_[f];
+        // As in the listed sub-step, only a particle faster than the sleep speed wakes the
+        // sleeping ones it touches (one put on this path for having moved half the skin may
+        // be slow).
+        const bool waker = !sleep_on || vx * vx + vy * vy + vz * vz >= sleep2;
+        float ax = 0, ay = 0, az = 0;
+        // Slow dynamic particles: binned at the last rebuild and within half the skin of it,
+        // so the 27 cells (a diameter plus the skin wide) around the current position hold
+        // every one that can touch. The reaction goes to the slow particle (equal and
+        // opposite); a sleeping one acts as resting (its velocity is 0) and is woken.
+        ForEachNeighbourRun(table_, px, py, pz, [&](uint32_t b, uint32_t e) {
+          SoaRun(px, py, pz, vx, vy, vz, x_.data(), y_.data(), z_.data(), vx_.data(), vy_.data(),
+                 vz_.data(), fast_.data(), b, e, c, ax, ay, az,
+                 [&](uint32_t j, float fx, float fy, float fz) {
+                   if (still_[j] >= sleep_n) {
+                     if (waker) {
+                       __atomic_store_n(&wake_[j], uint8_t{1}, __ATOMIC_RELAXED);
+                       any_woke.store(true, std::memory_order_relaxed);
+                     }
+                   } else {
+                     react[j].x -= fx;
+                     react[j].y -= fy;
+                     react[j].z -= fz;
+                   }
+                 });
+        });
+        const auto none = [](uint32_t, float, float, float) {};
+        if (static_.size() > 0)
+          ForEachNeighbourRun(static_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
+            SoaRun(px, py, pz, vx, vy, vz, static_.x.data(), static_.y.data(), static_.z.data(),
+                   nullptr, nullptr, nullptr, nullptr, b, e, c, ax, ay, az, none);
+          });
+        if (fg_.size() > 0)
+          ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
+            SoaRun(px, py, pz, vx, vy, vz, fg_.x.data(), fg_.y.data(), fg_.z.data(), fg_.vx.data(),
+                   fg_.vy.data(), fg_.vz.data(), nullptr, b, e, c, ax, ay, az, none);
+          });
+        // Other fast particles: each side of a pair computes its own (exactly opposite) term.
+        ForEachNeighbourRun(fast_table_, px, py, pz, [&](uint32_t b, uint32_t e) {
+          for (uint32_t s = b; s < e; ++s) {
+            const uint32_t j = fast_list_[fast_order[s]];
+            if (j == f) continue;
+            const Eigen::Vector3f a =
+                PairAccel(px, py, pz, vx, vy, vz, x_[j], y_[j], z_[j], vx_[j], vy_[j], vz_[j], c);
+            ax += a.x();
+            ay += a.y();
+            az += a.z();
           }
-        } else {
-          eax_[j] -= aj.x();
-          eay_[j] -= aj.y();
-          eaz_[j] -= aj.z();
-        }
+        });
+        Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
+        Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
+        Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
+        Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
+        Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
+        Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
+        float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
+        const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
+        tvx_[f] = nvx;
+        tvy_[f] = nvy;
+        tvz_[f] = nvz;
+        tx_[f] = std::clamp(px + nvx * h, lo.x(), hi.x());
+        ty_[f] = std::clamp(py + nvy * h, lo.y(), hi.y());
+        tz_[f] = std::clamp(pz + nvz * h, lo.z(), hi.z());
+        // A fast particle does not fall asleep; once it has been slow for nearly the sleep
+        // time, a rebuild gives it a list (and it may sleep from there).
+        const bool slow = sleep_on && s2 < sleep2;
+        const uint32_t next = slow ? std::min(still_[f] + 1, sleep_n - 1) : 0u;
+        if (next == sleep_n - 1) slow_enough.store(true, std::memory_order_relaxed);
+        tstill_[f] = next;
       }
-    });
-    if (static_.size() > 0)
-      ForEachNeighbourRun(static_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-        for (uint32_t j = b; j < e; ++j)
-          a += PairAccel(px, py, pz, vx, vy, vz, static_.x[j], static_.y[j], static_.z[j], 0, 0, 0, c);
-      });
-    if (fg_.size() > 0)
-      ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-        for (uint32_t j = b; j < e; ++j)
-          a += PairAccel(px, py, pz, vx, vy, vz, fg_.x[j], fg_.y[j], fg_.z[j], fg_.vx[j], fg_.vy[j],
-                         fg_.vz[j], c);
-      });
-    // Other fast particles: each side of a pair computes its own (exactly opposite) term.
-    ForEachNeighbourRun(fast_table_, px, py, pz, [&](uint32_t b, uint32_t e) {
-      for (uint32_t s = b; s < e; ++s) {
-        const uint32_t j = fast_list_[fast_order[s]];
-        if (j != f)
-          a += PairAccel(px, py, pz, vx, vy, vz, x_[j], y_[j], z_[j], vx_[j], vy_[j], vz_[j], c);
-      }
-    });
-    float ax = a.x(), ay = a.y(), az = a.z();
-    Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
-    Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
-    Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
-    Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
-    Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
-    Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
-    float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
-    const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
-    tvx_[f] = nvx;
-    tvy_[f] = nvy;
-    tvz_[f] = nvz;
-    tx_[f] = std::clamp(px + nvx * h, lo.x(), hi.x());
-    ty_[f] = std::clamp(py + nvy * h, lo.y(), hi.y());
-    tz_[f] = std::clamp(pz + nvz * h, lo.z(), hi.z());
-    // A fast particle does not fall asleep; once it has been slow for nearly the sleep time,
-    // a rebuild gives it a list (and it may sleep from there).
-    const bool slow = sleep_on && s2 < sleep2;
-    const uint32_t next = slow ? std::min(still_[f] + 1, sleep_n - 1) : 0u;
-    if (next == sleep_n - 1) rebuild_ = true;
-    tstill_[f] = next;
+    }
   }
+  if (slow_enough.load()) rebuild_ = true;
+  if (any_woke.load()) woke = true;
 }
 
 void ParticleSystem::Step() {
@@ -1232,11 +1334,6 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
     // 1. The contacts: its own sums and the reactions of the pairs its neighbours evaluated.
     const Float4 own = own_[i];
     float ax = own.x + rx, ay = own.y + ry, az = own.z + rz;
-    if (any_fast) {  // reactions of the fast particles touching it
-      ax += eax_[i];
-      ay += eay_[i];
-      az += eaz_[i];
-    }
     // The bounds as walls.
     Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
     Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);

@@ -96,7 +96,8 @@ struct ParticleOptions {
   // Sub-steps per Step(). Explicit integration is stable while the stiffest mode of a pile
   // is resolved: a particle in a dense heap has up to ~12 contacts, so Check() asks for
   // sqrt(spring) * h <= 0.5 and (damping + shear) * h <= 0.15 with h = dt / substeps
-  // (defaults: 0.42 and 0.12).
+  // (defaults: 0.42 and 0.12). 7 sub-steps pass too (0.48 and 0.14) and cost 7 % less over
+  // the room's 10 s drop, but leave twice as many particles jittering awake at its end.
   int substeps = 8;
   // Speed clamp (a terminal velocity). max_speed * h <= radius: no particle skips past a
   // sphere within a sub-step; max_speed < sqrt(spring) * radius: none pushes through a contact.
@@ -309,7 +310,8 @@ class ParticleSystem {
   // particle has moved half the skin.
   void BeginSubStep();
   void EndSubStep(bool woke, bool moved_far);
-  // The fast particles' sub-step: their contacts from the grid, reactions into ea*_.
+  // The fast particles' sub-step: their contacts from the grid (in parts, in parallel), their
+  // reactions on slow particles into the parts' rows of react_.
   void FastPass(float h, bool& woke);
   // After an explicit sub-step in which some particle moved half the skin from its build
   // position: puts every such particle on the fast path (no list: FastPass queries the grid
@@ -332,12 +334,11 @@ class ParticleSystem {
   uint32_t sleep_substeps_ = UINT32_MAX;
   // Set (atomically) during a sub-step for a sleeping particle that a moving one wakes.
   std::vector<uint8_t> wake_;
-  // Fast particles (no lists; see BuildLists): flags per slot, their slots, their grid at
-  // the current positions, and the reactions they put on slow particles (accelerations).
+  // Fast particles (no lists; see BuildLists): flags per slot, their slots and their grid at
+  // the current positions (their reactions on slow particles go into react_).
   std::vector<uint8_t> fast_;
   std::vector<uint32_t> fast_list_, fast_cells_, movers_;
   CellTable fast_table_;
-  std::vector<float> eax_, eay_, eaz_;
   std::vector<uint32_t> id_, tid_, cells_;
   uint32_t next_id_ = 0;
   CellTable table_;
@@ -357,8 +358,8 @@ class ParticleSystem {
   // start of each sub-step); own_[i] particle i's summed contact accelerations (w: 1 when its
   // list holds a sleeping dynamic neighbour, which it may have to wake); react_ the
   // reactions of the pairs each part of the particles evaluated for the other side (one row of
-  // max_dynamic per part, summed into the particle's acceleration and cleared by the
-  // integration); part_ the parts' [begin, end) slots, balanced by list lengths (parts, not
+  // max_dynamic per part; FastPass's part p writes the fast particles' reactions into row p
+  // too), summed into the particle's acceleration and cleared by the integration; part_ the parts' [begin, end) slots, balanced by list lengths (parts, not
   // threads: the sums do not depend on the scheduling).
   std::vector<Float4> p4_, v4_, own_, react_;
   std::vector<uint32_t> lower_;  // per thread: ListScratch::lower
