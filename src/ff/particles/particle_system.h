@@ -359,8 +359,9 @@ class ParticleSystem {
   // list holds a sleeping dynamic neighbour, which it may have to wake); react_ the
   // reactions of the pairs each part of the particles evaluated for the other side (one row of
   // max_dynamic per part; FastPass's part p writes the fast particles' reactions into row p
-  // too), summed into the particle's acceleration and cleared by the integration; part_ the parts' [begin, end) slots, balanced by list lengths (parts, not
-  // threads: the sums do not depend on the scheduling).
+  // too), summed into the particle's acceleration and cleared by the integration; part_ the
+  // parts' [begin, end) slots, balanced by list lengths (parts, not threads: the sums do not
+  // depend on the scheduling).
   std::vector<Float4> p4_, v4_, own_, react_;
   std::vector<uint32_t> lower_;  // per thread: ListScratch::lower
   std::vector<int> part_;
