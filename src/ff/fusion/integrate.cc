@@ -262,33 +262,39 @@ enum class BrickCase { kUntouched, kFree, kMixed };
 #if defined(__AVX2__) && defined(__FMA__)
 // The update of Listing 3 for a brick whose voxels all see free space (tsdf = 1, every voxel
 // updated, none near the surface): the same arithmetic as IntegrateColumn's without the
-// projection and the depth gather. Runs whose voxels do not change are not written back
-// (saturated free space: weight at the cap, tsdf 1).
-void IntegrateFreeBrick(uint32_t* brick, int max_weight) {
+// projection and the depth gather. Runs whose voxels do not change are not written back, and
+// runs of saturated free space (tsdf 1, weight at the cap: `saturated`, when the update leaves
+// such a voxel as it is, which FreeSpaceSaturated checks) are not even updated.
+inline __m256i SaturatedFree(int max_weight) {
+  return _mm256_set1_epi32(static_cast<int>(0x7fffu | (static_cast<uint32_t>(max_weight) << 16)));
+}
+bool FreeSpaceSaturated(int max_weight) {
+  const __m256i sat = SaturatedFree(max_weight);
+  const __m256i after = RunningAverage8(sat, _mm256_set1_ps(1.0f), _mm256_set1_epi32(max_weight));
+  return _mm256_movemask_epi8(_mm256_cmpeq_epi32(after, sat)) == -1;
+}
+inline void IntegrateFreeRun(uint32_t* run, __m256 one, __m256i maxw, __m256i sat, bool skip_sat) {
+  const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
+  if (skip_sat && _mm256_movemask_epi8(_mm256_cmpeq_epi32(old, sat)) == -1) return;
+  const __m256i packed = RunningAverage8(old, one, maxw);
+  if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
+}
+void IntegrateFreeBrick(uint32_t* brick, int max_weight, bool skip_sat) {
   const __m256 one = _mm256_set1_ps(1.0f);
-  const __m256i maxw = _mm256_set1_epi32(max_weight);
-  for (int r = 0; r < TsdfVolume::kBrickVoxels; r += 8) {
-    uint32_t* run = brick + r;
-    const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
-    const __m256i packed = RunningAverage8(old, one, maxw);
-    if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
-  }
+  const __m256i maxw = _mm256_set1_epi32(max_weight), sat = SaturatedFree(max_weight);
+  for (int r = 0; r < TsdfVolume::kBrickVoxels; r += 8)
+    IntegrateFreeRun(brick + r, one, maxw, sat, skip_sat);
 }
 // The same for the 16 columns (8 voxels each) of one quad of a brick: columns li0..li0+3 by
 // lj0..lj0+3.
-void IntegrateFreeQuad(uint32_t* brick, int li0, int lj0, int max_weight) {
+void IntegrateFreeQuad(uint32_t* brick, int li0, int lj0, int max_weight, bool skip_sat) {
   const __m256 one = _mm256_set1_ps(1.0f);
-  const __m256i maxw = _mm256_set1_epi32(max_weight);
+  const __m256i maxw = _mm256_set1_epi32(max_weight), sat = SaturatedFree(max_weight);
   constexpr int B = TsdfVolume::kBlockSize;
   for (int li = li0; li < li0 + B / 2; ++li)
-    for (int lj = lj0; lj < lj0 + B / 2; ++lj) {
-      uint32_t* run = brick + (li * B + lj) * B;
-      const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(run));
-      const __m256i packed = RunningAverage8(old, one, maxw);
-      if (_mm256_movemask_epi8(_mm256_cmpeq_epi32(packed, old)) != -1)
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(run), packed);
-    }
+    for (int lj = lj0; lj < lj0 + B / 2; ++lj)
+      IntegrateFreeRun(brick + (li * B + lj) * B, one, maxw, sat, skip_sat);
 }
 constexpr bool kHaveFreeBrick = true;
 
@@ -306,8 +312,9 @@ inline float HorizontalMax(__m256 a) {
   return _mm_cvtss_f32(m);
 }
 #else
-void IntegrateFreeBrick(uint32_t*, int) {}
-void IntegrateFreeQuad(uint32_t*, int, int, int) {}
+bool FreeSpaceSaturated(int) { return false; }
+void IntegrateFreeBrick(uint32_t*, int, bool) {}
+void IntegrateFreeQuad(uint32_t*, int, int, int, bool) {}
 constexpr bool kHaveFreeBrick = false;  // the scalar build sweeps every brick per column
 #endif
 
@@ -336,6 +343,7 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
   const float* dep = depth.data();
   const std::ptrdiff_t dstride = depth.stride();
   const int max_weight = options.max_weight;
+  const bool skip_saturated = FreeSpaceSaturated(max_weight);
   const float far_m = max_depth_m + mu;
   constexpr float kNear = 0.05f;
   constexpr int B = TsdfVolume::kBlockSize;
@@ -494,7 +502,7 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
         uint32_t* brick = volume.data() + volume.Index(bi * B, bj * B, kb0);
         if (what == BrickCase::kFree) {
           ++free;
-          IntegrateFreeBrick(brick, max_weight);
+          IntegrateFreeBrick(brick, max_weight, skip_saturated);
           continue;
         }
         ++swept;
@@ -511,7 +519,7 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
           }
           if (quad == BrickCase::kFree) {
             ++quads_free;
-            IntegrateFreeQuad(brick, li0, lj0, max_weight);
+            IntegrateFreeQuad(brick, li0, lj0, max_weight, skip_saturated);
             continue;
           }
           ++quads_swept;
