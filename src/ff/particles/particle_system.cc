@@ -120,7 +120,8 @@ constexpr int kMoverFraction = 16;
 // loop without). Template flags: kVelocity (the set has velocities; otherwise its particles
 // are at rest: static, or dynamic and asleep), kScatter (the pair's reaction goes into
 // react[j]: the dynamic pairs j > i, which j does not evaluate; entries whose packed w is
-// negative, fast particles that FastPass handles, are left out), kAsleepOnly (only entries
+// negative, fast particles that FastPass handles, are left out, and sleeping ones, w positive,
+// act on i but get no reaction), kAsleepOnly (only entries
 // whose packed w is positive: neighbours j < i asleep, which do not evaluate the pair
 // themselves).
 struct ContactSums {
@@ -252,10 +253,15 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
     if (kScatter) {
       // Back to one (x, y, z, 0) per entry (e_k: entries k | k + 4), subtracted from every
       // lane's react row: the lanes not touching hold exact zeros (those past q1 point at
-      // `safe`), so no branch on the mask.
-      const __m256 u0 = _mm256_unpacklo_ps(fx, fy), u1 = _mm256_unpackhi_ps(fx, fy);
-      const __m256 u2 = _mm256_unpacklo_ps(fz, _mm256_setzero_ps());
-      const __m256 u3 = _mm256_unpackhi_ps(fz, _mm256_setzero_ps());
+      // `safe`), so no branch on the mask. A sleeping neighbour's reaction is left out: it
+      // would be dropped by the integration (the particle stays put), so its row stays zero
+      // and the integration does not read it.
+      const __m256 awake = _mm256_cmp_ps(W, _mm256_setzero_ps(), _CMP_EQ_OQ);
+      const __m256 gx = _mm256_and_ps(fx, awake), gy = _mm256_and_ps(fy, awake),
+                   gz = _mm256_and_ps(fz, awake);
+      const __m256 u0 = _mm256_unpacklo_ps(gx, gy), u1 = _mm256_unpackhi_ps(gx, gy);
+      const __m256 u2 = _mm256_unpacklo_ps(gz, _mm256_setzero_ps());
+      const __m256 u3 = _mm256_unpackhi_ps(gz, _mm256_setzero_ps());
       const __m256 e0 = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(1, 0, 1, 0));
       const __m256 e1 = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(3, 2, 3, 2));
       const __m256 e2 = _mm256_shuffle_ps(u1, u3, _MM_SHUFFLE(1, 0, 1, 0));
@@ -289,7 +295,7 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
     s.sx += a.x();
     s.sy += a.y();
     s.sz += a.z();
-    if (kScatter) {
+    if (kScatter && !(pj[3] > 0)) {  // not to a sleeping neighbour (see above)
       react[4 * j] -= a.x();
       react[4 * j + 1] -= a.y();
       react[4 * j + 2] -= a.z();
@@ -1309,15 +1315,7 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
   const std::size_t react_stride = static_cast<std::size_t>(options_.max_dynamic);
   const int parts = parts_;
   ParallelFor(0, n_, [&](int i) {
-    // The reactions the parts put on i (summed in part order), cleared for the next sub-step.
-    float rx = 0, ry = 0, rz = 0;
-    for (int part = 0; part < parts; ++part) {
-      Float4& e = react_[static_cast<std::size_t>(part) * react_stride + static_cast<std::size_t>(i)];
-      rx += e.x;
-      ry += e.y;
-      rz += e.z;
-      e = Float4{};
-    }
+    // (Fast and sleeping particles get no reactions: their rows stay zero.)
     if (any_fast && fast_[i]) return;  // FastPass moved it
     const float px = x_[i], py = y_[i], pz = z_[i];
     const uint32_t still = still_[i];
@@ -1329,6 +1327,15 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
       tstill_[i] = still;
       Raise(slept);
       return;
+    }
+    // The reactions the parts put on i (summed in part order), cleared for the next sub-step.
+    float rx = 0, ry = 0, rz = 0;
+    for (int part = 0; part < parts; ++part) {
+      Float4& e = react_[static_cast<std::size_t>(part) * react_stride + static_cast<std::size_t>(i)];
+      rx += e.x;
+      ry += e.y;
+      rz += e.z;
+      e = Float4{};
     }
     const float vx = vx_[i], vy = vy_[i], vz = vz_[i];
     // 1. The contacts: its own sums and the reactions of the pairs its neighbours evaluated.
