@@ -497,6 +497,29 @@ TEST(Particles, FastParticlesConserveMomentum) {
   EXPECT_GT(sys.Stats().kinetic_energy, 0.0);
 }
 
+// The fast path runs in parts on all threads, each part putting its reactions into its own
+// row: two runs of the same impact are bit-identical whatever the scheduling.
+TEST(Particles, FastPathRunsAreDeterministic) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.35f, -0.3f, 0.0f);
+  o.bounds_max_m = Vector3f(0.35f, 0.3f, 0.3f);
+  ParticleSystem a(o), b(o);
+  LatticeAndProjectiles(a);
+  LatticeAndProjectiles(b);
+  int fast_seen = 0;
+  for (int s = 0; s < 15; ++s) {
+    a.Step();
+    b.Step();
+    fast_seen = std::max(fast_seen, a.num_fast());
+  }
+  EXPECT_GT(fast_seen, 0) << "the fast path was not exercised";
+  ASSERT_EQ(a.num_dynamic(), b.num_dynamic());
+  for (int n = 0; n < a.num_dynamic(); ++n) {
+    ASSERT_EQ(a.ids()[n], b.ids()[n]);
+    ASSERT_EQ(a.position(n), b.position(n)) << "slot " << n;
+  }
+}
+
 TEST_P(BySolver, SleepingParticlesWakeWhenPushed) {
   ParticleOptions o = Defaults(GetParam());
   o.bounds_min_m = Vector3f(-0.3f, -0.2f, 0.0f);
