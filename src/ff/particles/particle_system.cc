@@ -150,6 +150,18 @@ struct ContactSums {
     ay = ty;
     az = tz;
   }
+  // Adds the lanes to (ax, ay, az) one by one, in lane order.
+  void AddTo(float& ax, float& ay, float& az) const {
+    alignas(32) float lx[8], ly[8], lz[8];
+    _mm256_store_ps(lx, sx);
+    _mm256_store_ps(ly, sy);
+    _mm256_store_ps(lz, sz);
+    for (int l = 0; l < 8; ++l) {
+      ax += lx[l];
+      ay += ly[l];
+      az += lz[l];
+    }
+  }
 #else
   float px, py, pz, vx, vy, vz;
   ContactParams c;
@@ -160,6 +172,11 @@ struct ContactSums {
     ax = sx;
     ay = sy;
     az = sz;
+  }
+  void AddTo(float& ax, float& ay, float& az) const {
+    ax += sx;
+    ay += sy;
+    az += sz;
   }
 #endif
 };
@@ -181,6 +198,27 @@ inline void Load8(const float* P, const uint32_t* j, __m256& X, __m256& Y, __m25
   Y = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(3, 2, 3, 2));
   Z = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(1, 0, 1, 0));
   W = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(3, 2, 3, 2));
+}
+
+// PairAccel's terms in eight lanes, added to s's sums: offsets d = p_j - p_i with squared
+// lengths d2, the touching lanes `touch` (the others give exact zeros) and the relative
+// velocities rv = v_j - v_i.
+inline void PairTerms8(ContactSums& s, __m256 dx, __m256 dy, __m256 dz, __m256 d2, __m256 touch,
+                       __m256 rvx, __m256 rvy, __m256 rvz, __m256& fx, __m256& fy, __m256& fz) {
+  // 1 / |d| where touching, else 0.
+  const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(s.one, _mm256_sqrt_ps(d2)));
+  const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
+  const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, s.diameter));
+  const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
+  // spring + normal damping along n; shear on the tangential part (v - vn n).
+  const __m256 fn = _mm256_fmsub_ps(s.normal, vn, _mm256_mul_ps(s.spring, overlap));
+  const __m256 sh = _mm256_and_ps(touch, s.shear);
+  fx = _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx));
+  fy = _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy));
+  fz = _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz));
+  s.sx = _mm256_add_ps(s.sx, fx);
+  s.sy = _mm256_add_ps(s.sy, fy);
+  s.sz = _mm256_add_ps(s.sz, fz);
 }
 #endif
 
@@ -224,10 +262,6 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
     }
     const int mask = _mm256_movemask_ps(touch);
     if (mask == 0) continue;  // no lane touches: every term would be an exact zero
-    // 1 / |d| where touching, else 0 (the masked lanes then add exact zeros).
-    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(s.one, _mm256_sqrt_ps(d2)));
-    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
-    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, s.diameter));
     __m256 rvx, rvy, rvz;  // v_j - v_i
     if (kVelocity) {
       __m256 VX, VY, VZ, VW;
@@ -240,16 +274,8 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
       rvy = _mm256_sub_ps(_mm256_setzero_ps(), s.vy);
       rvz = _mm256_sub_ps(_mm256_setzero_ps(), s.vz);
     }
-    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
-    // spring + normal damping along n; shear on the tangential part (v - vn n).
-    const __m256 fn = _mm256_fmsub_ps(s.normal, vn, _mm256_mul_ps(s.spring, overlap));
-    const __m256 sh = _mm256_and_ps(touch, s.shear);
-    const __m256 fx = _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx));
-    const __m256 fy = _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy));
-    const __m256 fz = _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz));
-    s.sx = _mm256_add_ps(s.sx, fx);
-    s.sy = _mm256_add_ps(s.sy, fy);
-    s.sz = _mm256_add_ps(s.sz, fz);
+    __m256 fx, fy, fz;
+    PairTerms8(s, dx, dy, dz, d2, touch, rvx, rvy, rvz, fx, fy, fz);
     if (kScatter) {
       // Back to one (x, y, z, 0) per entry (e_k: entries k | k + 4), subtracted from every
       // lane's react row: the lanes not touching hold exact zeros (those past q1 point at
@@ -305,32 +331,24 @@ inline void ContactRun(ContactSums& s, const uint32_t* nb, uint32_t q0, uint32_t
 }
 
 // The fast path's contact sums over one run of consecutive slots [b, e) of a set stored as
-// arrays (SoA: X, Y, Z, and velocities VX, VY, VZ or none for a set at rest), the terms of
-// PairAccel: adds them to (ax, ay, az) and calls touched(j, ajx, ajy, ajz) for every slot j
-// that touches (in slot order). Slots with skip[j] set are left out (skip may be null).
+// arrays (SoA: X, Y, Z, and velocities VX, VY, VZ or none for a set at rest), added to s:
+// calls touched(j, ajx, ajy, ajz) with the term of every slot j that touches (in slot order).
+// Slots with skip[j] set are left out (skip may be null).
 template <typename Touched>
-inline void SoaRun(float px, float py, float pz, float vx, float vy, float vz, const float* X,
-                   const float* Y, const float* Z, const float* VX, const float* VY,
-                   const float* VZ, const uint8_t* skip, uint32_t b, uint32_t e,
-                   const ContactParams& c, float& ax, float& ay, float& az, Touched&& touched) {
+inline void SoaRun(ContactSums& s, const float* X, const float* Y, const float* Z,
+                   const float* VX, const float* VY, const float* VZ, const uint8_t* skip,
+                   uint32_t b, uint32_t e, Touched&& touched) {
 #ifdef __AVX2__
-  const __m256 PX = _mm256_set1_ps(px), PY = _mm256_set1_ps(py), PZ = _mm256_set1_ps(pz);
-  const __m256 UX = _mm256_set1_ps(vx), UY = _mm256_set1_ps(vy), UZ = _mm256_set1_ps(vz);
-  const __m256 diameter = _mm256_set1_ps(c.diameter), diameter2 = _mm256_set1_ps(c.diameter2);
-  const __m256 tiny = _mm256_set1_ps(1e-16f), one = _mm256_set1_ps(1.0f);
-  const __m256 spring = _mm256_set1_ps(c.spring), normal = _mm256_set1_ps(c.damping - c.shear);
-  const __m256 shear = _mm256_set1_ps(c.shear);
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-  __m256 sx = _mm256_setzero_ps(), sy = _mm256_setzero_ps(), sz = _mm256_setzero_ps();
   for (uint32_t j = b; j < e; j += 8) {
     const __m256i valid_i =
         _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(std::min(e - j, 8u))), lane);
-    const __m256 Xj = _mm256_maskload_ps(X + j, valid_i), Yj = _mm256_maskload_ps(Y + j, valid_i),
-                 Zj = _mm256_maskload_ps(Z + j, valid_i);
-    const __m256 dx = _mm256_sub_ps(Xj, PX), dy = _mm256_sub_ps(Yj, PY), dz = _mm256_sub_ps(Zj, PZ);
+    const __m256 dx = _mm256_sub_ps(_mm256_maskload_ps(X + j, valid_i), s.px);
+    const __m256 dy = _mm256_sub_ps(_mm256_maskload_ps(Y + j, valid_i), s.py);
+    const __m256 dz = _mm256_sub_ps(_mm256_maskload_ps(Z + j, valid_i), s.pz);
     const __m256 d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
-    __m256 touch = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(d2, diameter2, _CMP_LT_OQ),
-                                               _mm256_cmp_ps(d2, tiny, _CMP_GT_OQ)),
+    __m256 touch = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(d2, s.diameter2, _CMP_LT_OQ),
+                                               _mm256_cmp_ps(d2, s.tiny, _CMP_GT_OQ)),
                                  _mm256_castsi256_ps(valid_i));
     int mask = _mm256_movemask_ps(touch);
     if (mask != 0 && skip != nullptr) {
@@ -341,28 +359,18 @@ inline void SoaRun(float px, float py, float pz, float vx, float vy, float vz, c
       touch = _mm256_castsi256_ps(_mm256_cmpgt_epi32(bits, _mm256_setzero_si256()));
     }
     if (mask == 0) continue;
-    const __m256 inv = _mm256_and_ps(touch, _mm256_div_ps(one, _mm256_sqrt_ps(d2)));
-    const __m256 nx = _mm256_mul_ps(dx, inv), ny = _mm256_mul_ps(dy, inv), nz = _mm256_mul_ps(dz, inv);
-    const __m256 overlap = _mm256_and_ps(touch, _mm256_fnmadd_ps(d2, inv, diameter));
     __m256 rvx, rvy, rvz;  // v_j - v_i
     if (VX != nullptr) {
-      rvx = _mm256_sub_ps(_mm256_maskload_ps(VX + j, valid_i), UX);
-      rvy = _mm256_sub_ps(_mm256_maskload_ps(VY + j, valid_i), UY);
-      rvz = _mm256_sub_ps(_mm256_maskload_ps(VZ + j, valid_i), UZ);
+      rvx = _mm256_sub_ps(_mm256_maskload_ps(VX + j, valid_i), s.vx);
+      rvy = _mm256_sub_ps(_mm256_maskload_ps(VY + j, valid_i), s.vy);
+      rvz = _mm256_sub_ps(_mm256_maskload_ps(VZ + j, valid_i), s.vz);
     } else {
-      rvx = _mm256_sub_ps(_mm256_setzero_ps(), UX);
-      rvy = _mm256_sub_ps(_mm256_setzero_ps(), UY);
-      rvz = _mm256_sub_ps(_mm256_setzero_ps(), UZ);
+      rvx = _mm256_sub_ps(_mm256_setzero_ps(), s.vx);
+      rvy = _mm256_sub_ps(_mm256_setzero_ps(), s.vy);
+      rvz = _mm256_sub_ps(_mm256_setzero_ps(), s.vz);
     }
-    const __m256 vn = _mm256_fmadd_ps(rvz, nz, _mm256_fmadd_ps(rvy, ny, _mm256_mul_ps(rvx, nx)));
-    const __m256 fn = _mm256_fmsub_ps(normal, vn, _mm256_mul_ps(spring, overlap));
-    const __m256 sh = _mm256_and_ps(touch, shear);
-    const __m256 fx = _mm256_fmadd_ps(fn, nx, _mm256_mul_ps(sh, rvx));
-    const __m256 fy = _mm256_fmadd_ps(fn, ny, _mm256_mul_ps(sh, rvy));
-    const __m256 fz = _mm256_fmadd_ps(fn, nz, _mm256_mul_ps(sh, rvz));
-    sx = _mm256_add_ps(sx, fx);
-    sy = _mm256_add_ps(sy, fy);
-    sz = _mm256_add_ps(sz, fz);
+    __m256 fx, fy, fz;
+    PairTerms8(s, dx, dy, dz, d2, touch, rvx, rvy, rvz, fx, fy, fz);
     alignas(32) float lx[8], ly[8], lz[8];
     _mm256_store_ps(lx, fx);
     _mm256_store_ps(ly, fy);
@@ -370,25 +378,16 @@ inline void SoaRun(float px, float py, float pz, float vx, float vy, float vz, c
     for (int l = 0; l < 8; ++l)
       if (mask >> l & 1) touched(j + static_cast<uint32_t>(l), lx[l], ly[l], lz[l]);
   }
-  alignas(32) float lx[8], ly[8], lz[8];
-  _mm256_store_ps(lx, sx);
-  _mm256_store_ps(ly, sy);
-  _mm256_store_ps(lz, sz);
-  for (int l = 0; l < 8; ++l) {
-    ax += lx[l];
-    ay += ly[l];
-    az += lz[l];
-  }
 #else
   for (uint32_t j = b; j < e; ++j) {
     if (skip != nullptr && skip[j]) continue;
     const Eigen::Vector3f a =
-        PairAccel(px, py, pz, vx, vy, vz, X[j], Y[j], Z[j], VX ? VX[j] : 0.0f, VY ? VY[j] : 0.0f,
-                  VZ ? VZ[j] : 0.0f, c);
+        PairAccel(s.px, s.py, s.pz, s.vx, s.vy, s.vz, X[j], Y[j], Z[j], VX ? VX[j] : 0.0f,
+                  VY ? VY[j] : 0.0f, VZ ? VZ[j] : 0.0f, s.c);
     if (a.isZero(0)) continue;
-    ax += a.x();
-    ay += a.y();
-    az += a.z();
+    s.sx += a.x();
+    s.sy += a.y();
+    s.sz += a.z();
     touched(j, a.x(), a.y(), a.z());
   }
 #endif
@@ -403,6 +402,18 @@ inline void Wall(float pen, float sign, float va, float vt1, float vt2, const Co
   aa += sign * c.spring * pen - c.damping * va;
   at1 -= c.shear * vt1;
   at2 -= c.shear * vt2;
+}
+
+// The six faces of the bounds [lo, hi] on a particle of radius r at p with velocity v.
+inline void Walls(float r, const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, float px, float py,
+                  float pz, float vx, float vy, float vz, const ContactParams& c, float& ax,
+                  float& ay, float& az) {
+  Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
+  Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
+  Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
+  Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
+  Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
+  Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
 }
 
 #ifdef __AVX2__
@@ -1069,36 +1080,49 @@ void ParticleSystem::FastPass(float h, bool& woke) {
         // be slow).
         const bool waker = !sleep_on || vx * vx + vy * vy + vz * vz >= sleep2;
         float ax = 0, ay = 0, az = 0;
+        // The sums of one run of cells, added to (ax, ay, az).
+        const auto run = [&](auto&& sum) {
+          ContactSums sums(px, py, pz, vx, vy, vz, c);
+          sum(sums);
+          sums.AddTo(ax, ay, az);
+        };
+        // The reaction on a slow particle, or the wake of a sleeping one.
+        const auto react_or_wake = [&](uint32_t j, float fx, float fy, float fz) {
+          if (still_[j] >= sleep_n) {
+            if (waker) {
+              __atomic_store_n(&wake_[j], uint8_t{1}, __ATOMIC_RELAXED);
+              any_woke.store(true, std::memory_order_relaxed);
+            }
+          } else {
+            react[j].x -= fx;
+            react[j].y -= fy;
+            react[j].z -= fz;
+          }
+        };
         // Slow dynamic particles: binned at the last rebuild and within half the skin of it,
         // so the 27 cells (a diameter plus the skin wide) around the current position hold
         // every one that can touch. The reaction goes to the slow particle (equal and
         // opposite); a sleeping one acts as resting (its velocity is 0) and is woken.
         ForEachNeighbourRun(table_, px, py, pz, [&](uint32_t b, uint32_t e) {
-          SoaRun(px, py, pz, vx, vy, vz, x_.data(), y_.data(), z_.data(), vx_.data(), vy_.data(),
-                 vz_.data(), fast_.data(), b, e, c, ax, ay, az,
-                 [&](uint32_t j, float fx, float fy, float fz) {
-                   if (still_[j] >= sleep_n) {
-                     if (waker) {
-                       __atomic_store_n(&wake_[j], uint8_t{1}, __ATOMIC_RELAXED);
-                       any_woke.store(true, std::memory_order_relaxed);
-                     }
-                   } else {
-                     react[j].x -= fx;
-                     react[j].y -= fy;
-                     react[j].z -= fz;
-                   }
-                 });
+          run([&](ContactSums& s) {
+            SoaRun(s, x_.data(), y_.data(), z_.data(), vx_.data(), vy_.data(), vz_.data(),
+                   fast_.data(), b, e, react_or_wake);
+          });
         });
         const auto none = [](uint32_t, float, float, float) {};
         if (static_.size() > 0)
           ForEachNeighbourRun(static_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-            SoaRun(px, py, pz, vx, vy, vz, static_.x.data(), static_.y.data(), static_.z.data(),
-                   nullptr, nullptr, nullptr, nullptr, b, e, c, ax, ay, az, none);
+            run([&](ContactSums& s) {
+              SoaRun(s, static_.x.data(), static_.y.data(), static_.z.data(), nullptr, nullptr,
+                     nullptr, nullptr, b, e, none);
+            });
           });
         if (fg_.size() > 0)
           ForEachNeighbourRun(fg_.table, px, py, pz, [&](uint32_t b, uint32_t e) {
-            SoaRun(px, py, pz, vx, vy, vz, fg_.x.data(), fg_.y.data(), fg_.z.data(), fg_.vx.data(),
-                   fg_.vy.data(), fg_.vz.data(), nullptr, b, e, c, ax, ay, az, none);
+            run([&](ContactSums& s) {
+              SoaRun(s, fg_.x.data(), fg_.y.data(), fg_.z.data(), fg_.vx.data(), fg_.vy.data(),
+                     fg_.vz.data(), nullptr, b, e, none);
+            });
           });
         // Other fast particles: each side of a pair computes its own (exactly opposite) term.
         ForEachNeighbourRun(fast_table_, px, py, pz, [&](uint32_t b, uint32_t e) {
@@ -1112,12 +1136,7 @@ void ParticleSystem::FastPass(float h, bool& woke) {
             az += a.z();
           }
         });
-        Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
-        Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
-        Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
-        Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
-        Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
-        Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
+        Walls(r, lo, hi, px, py, pz, vx, vy, vz, c, ax, ay, az);
         float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
         const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
         tvx_[f] = nvx;
@@ -1342,12 +1361,7 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
     const Float4 own = own_[i];
     float ax = own.x + rx, ay = own.y + ry, az = own.z + rz;
     // The bounds as walls.
-    Wall(r - (px - lo.x()), 1, vx, vy, vz, c, ax, ay, az);
-    Wall(r - (hi.x() - px), -1, vx, vy, vz, c, ax, ay, az);
-    Wall(r - (py - lo.y()), 1, vy, vx, vz, c, ay, ax, az);
-    Wall(r - (hi.y() - py), -1, vy, vx, vz, c, ay, ax, az);
-    Wall(r - (pz - lo.z()), 1, vz, vx, vy, c, az, ax, ay);
-    Wall(r - (hi.z() - pz), -1, vz, vx, vy, c, az, ax, ay);
+    Walls(r, lo, hi, px, py, pz, vx, vy, vz, c, ax, ay, az);
     // 2. Symplectic Euler with the speed clamp.
     float nvx = vx + (g.x() + ax) * h, nvy = vy + (g.y() + ay) * h, nvz = vz + (g.z() + az) * h;
     const float s2 = ClampSpeed(kc, nvx, nvy, nvz);
