@@ -326,6 +326,17 @@ void LatticeAndProjectiles(ParticleSystem& sys) {
   sys.AddDynamic(p, v);
 }
 
+// Steps both systems `steps` times; returns the most particles b had on the fast path.
+int StepBoth(ParticleSystem& a, ParticleSystem& b, int steps) {
+  int fast_seen = 0;
+  for (int s = 0; s < steps; ++s) {
+    a.Step();
+    b.Step();
+    fast_seen = std::max(fast_seen, b.num_fast());
+  }
+  return fast_seen;
+}
+
 TEST(Particles, NeighbourListsAndFastParticlesMatchFreshGridQueries) {
   ParticleOptions fresh;
   fresh.bounds_min_m = Vector3f(-0.35f, -0.3f, 0.0f);
@@ -336,12 +347,7 @@ TEST(Particles, NeighbourListsAndFastParticlesMatchFreshGridQueries) {
   ParticleSystem a(fresh), b(listed);
   LatticeAndProjectiles(a);
   LatticeAndProjectiles(b);
-  int fast_seen = 0;
-  for (int s = 0; s < 15; ++s) {  // 0.5 s: the projectiles plough into the lattice
-    a.Step();
-    b.Step();
-    fast_seen = std::max(fast_seen, b.num_fast());
-  }
+  const int fast_seen = StepBoth(a, b, 15);  // 0.5 s: the projectiles plough into the lattice
   EXPECT_EQ(a.num_fast(), 0);
   EXPECT_GT(fast_seen, 0) << "the fast path was not exercised";
   EXPECT_LT(b.neighbour_rebuilds(), a.neighbour_rebuilds() / 2);
@@ -385,12 +391,7 @@ TEST(Particles, ParticlesThatMoveHalfTheSkinGoOnTheFastPath) {
   a.AddDynamic(p, v);
   b.AddDynamic(p, v);
   const int64_t built = b.neighbour_rebuilds();
-  int fast_seen = 0;
-  for (int s = 0; s < 15; ++s) {
-    a.Step();
-    b.Step();
-    fast_seen = std::max(fast_seen, b.num_fast());
-  }
+  const int fast_seen = StepBoth(a, b, 15);
   EXPECT_GE(fast_seen, 4) << "the sliders did not go on the fast path";
   EXPECT_LT(b.neighbour_rebuilds() - built, 15) << "rebuilds instead of the fast path";
   std::vector<Vector3f> pa(a.num_dynamic()), pb(b.num_dynamic());
@@ -506,12 +507,7 @@ TEST(Particles, FastPathRunsAreDeterministic) {
   ParticleSystem a(o), b(o);
   LatticeAndProjectiles(a);
   LatticeAndProjectiles(b);
-  int fast_seen = 0;
-  for (int s = 0; s < 15; ++s) {
-    a.Step();
-    b.Step();
-    fast_seen = std::max(fast_seen, a.num_fast());
-  }
+  const int fast_seen = StepBoth(a, b, 15);
   EXPECT_GT(fast_seen, 0) << "the fast path was not exercised";
   ASSERT_EQ(a.num_dynamic(), b.num_dynamic());
   for (int n = 0; n < a.num_dynamic(); ++n) {
