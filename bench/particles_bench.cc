@@ -296,7 +296,8 @@ void BM_PhysicsStep(benchmark::State& state) {
   const int64_t rebuilds0 = sys->neighbour_rebuilds();
   for (auto _ : state) sys->Step();
   const char* png = std::getenv("FF_PARTICLES_PNG");
-  if (png && state.range(0) == kDefaultSubsteps && state.range(1) == 2) RenderParticles(room, *sys, png);
+  if (png && state.range(0) == kDefaultSubsteps && state.range(1) == 2)
+    RenderParticles(room, *sys, png);
   PhysicsCounters(state, *sys, state.iterations(), sys->neighbour_rebuilds() - rebuilds0);
 }
 BENCHMARK(BM_PhysicsStep)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({4, 2})->Args({2, 3})
@@ -330,7 +331,8 @@ void BM_Drop(benchmark::State& state) {
   state.counters["cpu_ms_per_step_0_2s"] = early_cpu / (60 * runs);
   state.counters["cpu_ms_per_step_5_10s"] = late_cpu / (150 * runs);
 }
-BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({7, 2})->Args({4, 2})->Args({2, 3})->Args({4, 3})
+BENCHMARK(BM_Drop)->Args({8, 0})->Args({8, 1})->Args({8, 2})->Args({7, 2})->Args({4, 2})
+    ->Args({2, 3})->Args({4, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->Iterations(1);
 
 // One iteration = the 2 s hand sweep through the settled heap.

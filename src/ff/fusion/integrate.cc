@@ -512,7 +512,8 @@ IntegrationStats IntegrateDepth(ImageView<const float> depth, const Intrinsics& 
         for (int q = 0; q < 4; ++q) {
           const int li0 = (q & 1) * B / 2, lj0 = (q >> 1) * B / 2;
           const Eigen::Vector3f pq = p0 + R.col(0) * (vs * li0) + R.col(1) * (vs * lj0);
-          const BrickCase quad = Classify(pq, qi, qj, ck, quad_max_k0[q] <= kb0 && quad_min_k1[q] >= kb1);
+          const BrickCase quad =
+              Classify(pq, qi, qj, ck, quad_max_k0[q] <= kb0 && quad_min_k1[q] >= kb1);
           if (quad == BrickCase::kUntouched) {
             ++quads_untouched;
             continue;
