@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <random>
 
@@ -621,9 +622,11 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
     parts_ = std::max(1, NumThreads());
     part_.assign(parts_ + 1, 0);
     for (auto* a : {&p4_, &v4_, &own_}) a->resize(n);
+    work_.resize(n);
     react_.assign(n * static_cast<std::size_t>(parts_), Float4{});
   }
   wake_.assign(n, 0);
+  moved_.assign(n, 0);
   fast_.assign(n, 0);
   for (auto* a : {&srow_, &tsrow_}) a->resize(n);
   scache_head_.assign(n, StaticCacheHead{});
@@ -1231,14 +1234,21 @@ void ParticleSystem::SubStep(float h) {
 
 bool ParticleSystem::MoveFarToFastPath() {
   if (skin_ <= 0) return false;
-  const float half_skin = 0.5f * skin_, half_skin2 = half_skin * half_skin;
   const std::size_t limit = static_cast<std::size_t>(n_ / kMoverFraction);
   std::size_t count = fast_list_.size();
   movers_.clear();
+  // The integration marked who moved half the skin (moved_; stale for the fast particles).
+  const uint8_t* moved = moved_.data();
   for (int i = 0; i < n_; ++i) {
-    if (fast_[i]) continue;
-    const float dx = x_[i] - x0_[i], dy = y_[i] - y0_[i], dz = z_[i] - z0_[i];
-    if (dx * dx + dy * dy + dz * dz < half_skin2) continue;
+    if (i + 8 <= n_) {  // eight unmarked slots at a time
+      uint64_t word;
+      std::memcpy(&word, moved + i, sizeof word);
+      if (word == 0) {
+        i += 7;
+        continue;
+      }
+    }
+    if (!moved[i] || fast_[i]) continue;
     if (++count > limit) return false;
     movers_.push_back(static_cast<uint32_t>(i));
   }
@@ -1257,27 +1267,24 @@ void ParticleSystem::ContactPass(const StepConstants& k) {
   const uint32_t* STILL = still_.data();
   const uint8_t* FAST = fast_.data();
   // The state interleaved (w: 1 asleep, -1 fast, else 0), so that a neighbour is one aligned
-  // load.
+  // load; and each particle's work below (1 when fast or asleep, else 8 plus its list entries).
   ParallelFor(0, n_, [&](int i) {
-    p4_[i] = Float4{x_[i], y_[i], z_[i],
-                    any_fast && FAST[i] ? -1.0f : STILL[i] >= sleep_n ? 1.0f : 0.0f};
+    const bool fast = any_fast && FAST[i], asleep = STILL[i] >= sleep_n;
+    p4_[i] = Float4{x_[i], y_[i], z_[i], fast ? -1.0f : asleep ? 1.0f : 0.0f};
     v4_[i] = Float4{vx_[i], vy_[i], vz_[i], 0.0f};
+    work_[i] = fast || asleep ? 1u : 8u + list_dyn_[i] + list_static_[i] + list_fg_[i];
   });
-  // Parts of about equal work (list entries of the awake particles): each part's reactions
-  // go to its own row, so the sums are the same whichever thread runs which part.
+  // Parts of about equal work: each part's reactions go to its own row, so the sums are the
+  // same whichever thread runs which part.
   {
+    const uint32_t* W = work_.data();
     uint64_t total = 0;
-    for (int i = 0; i < n_; ++i)
-      total += (any_fast && FAST[i]) || STILL[i] >= sleep_n
-                   ? 1u
-                   : 8u + list_dyn_[i] + list_static_[i] + list_fg_[i];
+    for (int i = 0; i < n_; ++i) total += W[i];
     part_[0] = 0;
     uint64_t sum = 0;
     int p = 1;
     for (int i = 0; i < n_ && p < parts_; ++i) {
-      sum += (any_fast && FAST[i]) || STILL[i] >= sleep_n
-                 ? 1u
-                 : 8u + list_dyn_[i] + list_static_[i] + list_fg_[i];
+      sum += W[i];
       while (p < parts_ && sum * static_cast<uint64_t>(parts_) >= total * static_cast<uint64_t>(p))
         part_[p++] = i + 1;
     }
@@ -1333,7 +1340,8 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
   const std::size_t stride = list_stride();
   const std::size_t react_stride = static_cast<std::size_t>(options_.max_dynamic);
   const int parts = parts_;
-  ParallelFor(0, n_, [&](int i) {
+  // Dynamic chunks: the awake particles, which cost the most, cluster in slot order.
+  ParallelForDynamic(0, n_, 256, [&](int i) {
     // (Fast and sleeping particles get no reactions: their rows stay zero.)
     if (any_fast && fast_[i]) return;  // FastPass moved it
     const float px = x_[i], py = y_[i], pz = z_[i];
@@ -1344,6 +1352,7 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
       tz_[i] = pz;
       tvx_[i] = tvy_[i] = tvz_[i] = 0.0f;
       tstill_[i] = still;
+      moved_[i] = 0;
       Raise(slept);
       return;
     }
@@ -1384,7 +1393,7 @@ void ParticleSystem::IntegratePass(const StepConstants& kc, float h, std::atomic
     tz_[i] = nz;
     tstill_[i] = next;
     // 3. Moved half the skin since the lists were built: they may miss a contact soon.
-    CheckMoved(kc, i, nx, ny, nz, moved_far);
+    moved_[i] = CheckMoved(kc, i, nx, ny, nz, moved_far);
   });
 }
 

@@ -277,10 +277,12 @@ class ParticleSystem {
     return next;
   }
   // Flags a rebuild when particle i, now at (x, y, z), has moved half the skin since the build.
-  void CheckMoved(const StepConstants& k, int i, float x, float y, float z,
+  bool CheckMoved(const StepConstants& k, int i, float x, float y, float z,
                   std::atomic<bool>& moved_far) const {
     const float dx = x - x0_[i], dy = y - y0_[i], dz = z - z0_[i];
-    if (dx * dx + dy * dy + dz * dz >= k.half_skin2) Raise(moved_far);
+    const bool moved = dx * dx + dy * dy + dz * dz >= k.half_skin2;
+    if (moved) Raise(moved_far);
+    return moved;
   }
   void SubStep(float h);
   void SoftSubStep(float h);  // soft_contacts.cc
@@ -334,6 +336,7 @@ class ParticleSystem {
   uint32_t sleep_substeps_ = UINT32_MAX;
   // Set (atomically) during a sub-step for a sleeping particle that a moving one wakes.
   std::vector<uint8_t> wake_;
+  std::vector<uint8_t> moved_;  // per slot: moved half the skin in this sub-step (IntegratePass)
   // Fast particles (no lists; see BuildLists): flags per slot, their slots and their grid at
   // the current positions (their reactions on slow particles go into react_).
   std::vector<uint8_t> fast_;
@@ -361,8 +364,9 @@ class ParticleSystem {
   // max_dynamic per part; FastPass's part p writes the fast particles' reactions into row p
   // too), summed into the particle's acceleration and cleared by the integration; part_ the
   // parts' [begin, end) slots, balanced by list lengths (parts, not threads: the sums do not
-  // depend on the scheduling).
+  // depend on the scheduling), work_ each particle's share of that balance.
   std::vector<Float4> p4_, v4_, own_, react_;
+  std::vector<uint32_t> work_;
   std::vector<uint32_t> lower_;  // per thread: ListScratch::lower
   std::vector<int> part_;
   int parts_ = 1;
