@@ -1,5 +1,6 @@
 #include "ff/particles/grid.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numeric>
 
@@ -135,20 +136,36 @@ void CellTable::Reserve(int n) {
 }
 
 void CellTable::Build(const uint32_t* cell_ids, int n) {
-  // Empty the cells the previous build filled (their ids are still in keys_).
-  for (int s = 0; s < n_; ++s) occupied_[keys_[s] >> 6] = 0;
+  // Empty the cells the previous build filled (their ids are still in keys_; the whole bit
+  // array when that is fewer writes).
+  const int filled = static_cast<int>(starts_.size()) - 1;  // occupied cells of that build
+  if (static_cast<std::size_t>(std::max(filled, 0)) * 8 > occupied_.size()) {
+    std::fill(occupied_.begin(), occupied_.end(), uint64_t{0});
+  } else {
+    for (int c = 0; c < filled; ++c) occupied_[keys_[starts_[c]] >> 6] = 0;
+  }
   n_ = std::max(n, 0);
   keys_.resize(n_);
   order_.resize(n_);
   std::copy_n(cell_ids, n_, keys_.data());
   std::iota(order_.begin(), order_.end(), 0u);
   RadixSortPairs(keys_.data(), order_.data(), n_, key_bits_, key_scratch_, order_scratch_);
-  starts_.clear();
+  // The first slot of each occupied cell (written at every slot, kept where the cell starts),
+  // then the cells' bits.
+  starts_.resize(static_cast<std::size_t>(n_) + 1);
+  const uint32_t* key = keys_.data();
+  uint32_t* start = starts_.data();
+  uint32_t cells = 0;
   for (int s = 0; s < n_; ++s) {
-    if (s == 0 || keys_[s] != keys_[s - 1]) starts_.push_back(static_cast<uint32_t>(s));
-    occupied_[keys_[s] >> 6] |= uint64_t{1} << (keys_[s] & 63);
+    start[cells] = static_cast<uint32_t>(s);
+    cells += (s == 0) | (key[s] != key[s > 0 ? s - 1 : 0]);
   }
-  starts_.push_back(static_cast<uint32_t>(n_));
+  for (uint32_t c = 0; c < cells; ++c) {
+    const uint32_t k = key[start[c]];
+    occupied_[k >> 6] |= uint64_t{1} << (k & 63);
+  }
+  starts_.resize(cells + 1);
+  starts_[cells] = static_cast<uint32_t>(n_);
   uint32_t rank = 0;
   for (std::size_t w = 0; w < occupied_.size(); ++w) {
     rank_[w] = rank;
