@@ -78,17 +78,20 @@ TEST(Grid, RadixSortMatchesStableSort) {
   }
 }
 
-TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
-  const float cell = 0.05f;
-  const GridGeometry g = GridGeometry::Make(Vector3f(-0.3f, -0.2f, -0.1f), Vector3f(0.3f, 0.2f, 0.4f), cell);
+// The runs around random points hold exactly the brute-force neighbours within one cell, over
+// builds of different sizes on one table (each must clear what the previous one filled).
+void CheckNeighbourRuns(float cell) {
+  const GridGeometry g =
+      GridGeometry::Make(Vector3f(-0.3f, -0.2f, -0.1f), Vector3f(0.3f, 0.2f, 0.4f), cell);
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> ux(-0.3f, 0.3f), uy(-0.2f, 0.2f), uz(-0.1f, 0.4f);
   CellTable table;
   table.Reset(g);
-  // Each build must clear the previous one's cells (and occupancy bits); the last is sparse, so
-  // most runs meet empty cells.
-  for (int round = 0; round < 3; ++round) {
-    const int n = round == 0 ? 6000 : round == 1 ? 2500 : 60;
+  // Each build must clear the previous one's cells (and occupancy bits); the sparse ones leave
+  // most runs meeting empty cells.
+  const int sizes[] = {6000, 2500, 60, 60, 300};
+  for (int round = 0; round < 5; ++round) {
+    const int n = sizes[round];
     std::vector<Vector3f> p(n);
     std::vector<uint32_t> cells(n);
     for (int i = 0; i < n; ++i) {
@@ -123,9 +126,17 @@ TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
       for (int i = 0; i < n; ++i)
         if ((p[i] - c).norm() < cell) expected.push_back(static_cast<uint32_t>(i));
       std::sort(found.begin(), found.end());
-      EXPECT_EQ(found, expected) << "round " << round << " query " << q;  // no misses, no repeats
+      // No misses, no repeats.
+      EXPECT_EQ(found, expected) << "cell " << cell << " round " << round << " query " << q;
     }
   }
+}
+
+TEST(Grid, NeighbourRunsFindExactlyTheBruteForceNeighbours) {
+  // Coarse cells (960: the occupancy bits are cleared whole) and fine ones (120,000: after a
+  // sparse build only the cells it filled are cleared).
+  CheckNeighbourRuns(0.05f);
+  CheckNeighbourRuns(0.01f);
 }
 
 TEST_P(BySolver, DroppedParticleComesToRestOneDiameterAboveStaticPlane) {
