@@ -24,6 +24,9 @@
 //                             C = 1 runs the Step() on a second thread while the Pipeline runs
 //                             (both use both cores)
 //   BM_TrackingPlusHand/M/C   the same over the hand sweep
+// The physics benchmarks also report the wall milliseconds per Step() in each part of the
+// sub-steps (step_rebin_ms, step_lists_ms, step_fast_ms, step_contact_ms, step_integrate_ms,
+// step_other_ms: ParticleSystem::step_times()).
 // Frames 30..89 are rendered once up front and replayed back and forth (30..89..30), so the
 // camera moves continuously and rendering is not timed. Gravity is the scene's -z rotated
 // into the fusion frame (the first camera's).
@@ -278,6 +281,20 @@ void BM_SetStatic(benchmark::State& state) {
 }
 BENCHMARK(BM_SetStatic)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Wall milliseconds per Step() in each part of the sub-steps (ParticleSystem::step_times(),
+// summed since the system was made or its times were reset).
+void StepTimeCounters(benchmark::State& state, const particles::ParticleSystem& sys) {
+  const particles::StepTimes& t = sys.step_times();
+  if (t.substeps == 0) return;
+  const double steps = static_cast<double>(t.substeps) / sys.options().substeps;
+  state.counters["step_rebin_ms"] = t.rebin_ms / steps;
+  state.counters["step_lists_ms"] = t.lists_ms / steps;
+  state.counters["step_fast_ms"] = t.fast_ms / steps;
+  state.counters["step_contact_ms"] = t.contact_ms / steps;
+  state.counters["step_integrate_ms"] = t.integrate_ms / steps;
+  state.counters["step_other_ms"] = t.other_ms / steps;
+}
+
 void PhysicsCounters(benchmark::State& state, const particles::ParticleSystem& sys, int64_t steps,
                      int64_t rebuilds) {
   state.counters["steps/s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
@@ -288,11 +305,13 @@ void PhysicsCounters(benchmark::State& state, const particles::ParticleSystem& s
   state.counters["asleep_at_end"] = st.num_asleep;
   state.counters["max_speed_mps"] = st.max_speed_mps;
   state.counters["rebuilds_per_step"] = static_cast<double>(rebuilds) / static_cast<double>(steps);
+  StepTimeCounters(state, sys);
 }
 
 void BM_PhysicsStep(benchmark::State& state) {
   FF_NEED_ROOM(state);
   auto sys = LandedSystem(room, static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  sys->ResetStepTimes();
   const int64_t rebuilds0 = sys->neighbour_rebuilds();
   for (auto _ : state) sys->Step();
   const char* png = std::getenv("FF_PARTICLES_PNG");
@@ -346,6 +365,7 @@ void BM_HandSweep(benchmark::State& state) {
   for (auto _ : state) {
     state.PauseTiming();
     sys = std::make_unique<particles::ParticleSystem>(settled);
+    sys->ResetStepTimes();
     const int64_t rebuilds0 = sys->neighbour_rebuilds();
     state.ResumeTiming();
     for (int s = 0; s < kSweepSteps; ++s) {
@@ -415,6 +435,7 @@ void TrackAndStep(benchmark::State& state, fusion::Pipeline& pipeline, particles
   int64_t i = 0, lost = 0;
   double pipeline_ms = 0, physics_ms = 0;
   const int64_t rebuilds0 = sys.neighbour_rebuilds();
+  sys.ResetStepTimes();
   for (auto _ : state) {
     before(i);
     const Frame& frame = ReplayFrame(room, i++);
@@ -450,6 +471,7 @@ void TrackAndStep(benchmark::State& state, fusion::Pipeline& pipeline, particles
   state.counters["dynamic"] = sys.num_dynamic();
   state.counters["asleep_at_end"] = sys.Stats().num_asleep;
   state.counters["rebuilds_per_step"] = static_cast<double>(sys.neighbour_rebuilds() - rebuilds0) / n;
+  StepTimeCounters(state, sys);
 }
 
 // The 10 s drop window with tracking (one iteration per frame: 300 iterations).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -1176,10 +1177,28 @@ void ParticleSystem::Step() {
   time_s_ += options_.dt_s;
 }
 
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Milliseconds since t, and t moved to now.
+double Lap(Clock::time_point& t) {
+  const Clock::time_point now = Clock::now();
+  const double ms = std::chrono::duration<double, std::milli>(now - t).count();
+  t = now;
+  return ms;
+}
+
+}  // namespace
+
 void ParticleSystem::BeginSubStep() {
+  ++times_.substeps;
   if (!rebuild_) return;
+  Clock::time_point t = Clock::now();
   Rebin();
+  times_.rebin_ms += Lap(t);
   BuildLists();
+  times_.lists_ms += Lap(t);
   rebuild_ = false;
 }
 
@@ -1206,15 +1225,19 @@ void ParticleSystem::EndSubStep(bool woke, bool moved_far) {
 void ParticleSystem::SubStep(float h) {
   if (n_ == 0) return;
   BeginSubStep();
+  Clock::time_point t = Clock::now();
   const StepConstants kc = Constants();
   std::atomic<bool> moved_far{false}, woke{false}, slept{false};
   if (!fast_list_.empty()) {
     bool fast_woke = false;
     FastPass(h, fast_woke);
     if (fast_woke) woke.store(true);
+    times_.fast_ms += Lap(t);
   }
   ContactPass(kc);
+  times_.contact_ms += Lap(t);
   IntegratePass(kc, h, moved_far, woke, slept);
+  times_.integrate_ms += Lap(t);
   std::swap(x_, tx_);
   std::swap(y_, ty_);
   std::swap(z_, tz_);
@@ -1230,6 +1253,7 @@ void ParticleSystem::SubStep(float h) {
   ++list_age_;
   if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
   EndSubStep(woke.load(), rebuild);
+  times_.other_ms += Lap(t);
 }
 
 bool ParticleSystem::MoveFarToFastPath() {

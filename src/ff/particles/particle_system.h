@@ -147,6 +147,20 @@ struct ParticleStats {
   int num_asleep = 0;          // dynamic particles asleep (skipped by Step)
 };
 
+/// Wall time of the parts of the sub-steps, summed since construction or ResetStepTimes(): what
+/// a profile of Step() would show, without a profiler. Re-binning and list building are the
+/// rebuilds' (both solvers); the fast path, contact and integration passes and the rest (the
+/// movers' scan, the lists of woken particles, the swaps) are the explicit sub-step's.
+struct StepTimes {
+  double rebin_ms = 0;      // cell ids, radix sort, reordering the dynamic arrays
+  double lists_ms = 0;      // neighbour lists of every particle
+  double fast_ms = 0;       // FastPass
+  double contact_ms = 0;    // ContactPass (packing, split into parts, the sums)
+  double integrate_ms = 0;  // IntegratePass
+  double other_ms = 0;
+  int64_t substeps = 0;     // sub-steps run (both solvers)
+};
+
 class ParticleSystem {
  public:
   /// Checks the options and allocates every buffer. Throws ff::Error on bad options.
@@ -191,6 +205,9 @@ class ParticleSystem {
   bool asleep(int n) const { return still_[n] >= sleep_substeps_; }
   /// Neighbour-list rebuilds (re-binning the dynamic set) since construction.
   int64_t neighbour_rebuilds() const { return rebuilds_; }
+  /// Where the sub-steps' time went (see StepTimes).
+  const StepTimes& step_times() const { return times_; }
+  void ResetStepTimes() { times_ = StepTimes(); }
   /// Particles handled without a list now: fast at the last rebuild (and few: see BuildLists),
   /// or moved half the skin since (MoveFarToFastPath).
   int num_fast() const { return static_cast<int>(fast_list_.size()); }
@@ -422,6 +439,7 @@ class ParticleSystem {
   // sub-steps then look for sleeping neighbours to wake; while none sleeps, they skip that).
   bool maybe_asleep_ = true;
   int64_t rebuilds_ = 0;
+  StepTimes times_;
   double time_s_ = 0;
 };
 

@@ -761,6 +761,31 @@ TEST(Particles, ClusterCollisionConservesMomentumWithHalfLists) {
   EXPECT_GT(mean1, -0.2);  // ... and the second one pushed back by the same pairs
 }
 
+// step_times() accounts for every sub-step and splits it into its parts (the rebuilds of a
+// falling heap, the passes); ResetStepTimes() starts the sums again.
+TEST(Particles, StepTimesAccountForEverySubStep) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  ParticleSystem sys(o);
+  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  for (int s = 0; s < 5; ++s) sys.Step();
+  const StepTimes& t = sys.step_times();
+  EXPECT_EQ(t.substeps, 5 * o.substeps);
+  EXPECT_GT(sys.neighbour_rebuilds(), 0);
+  EXPECT_GT(t.rebin_ms, 0.0);
+  EXPECT_GT(t.lists_ms, 0.0);
+  EXPECT_GT(t.contact_ms, 0.0);
+  EXPECT_GT(t.integrate_ms, 0.0);
+  EXPECT_GE(t.fast_ms, 0.0);
+  EXPECT_GE(t.other_ms, 0.0);
+  sys.ResetStepTimes();
+  EXPECT_EQ(sys.step_times().substeps, 0);
+  EXPECT_EQ(sys.step_times().contact_ms, 0.0);
+  sys.Step();
+  EXPECT_EQ(sys.step_times().substeps, o.substeps);
+}
+
 TEST(Particles, SpawnFillsABoxAndRejectsTooMany) {
   ParticleOptions o;
   o.bounds_min_m = Vector3f(-0.2f, -0.2f, 0.0f);
