@@ -48,6 +48,16 @@ ParticleOptions FreeSpace(ContactSolver solver = ContactSolver::kExplicit) {
   return o;
 }
 
+// A 20 x 20 x 50 cm box (floor at z = 0) for heaps dropped from 10 cm up (DropHeap).
+ParticleOptions InBox(ParticleOptions o) {
+  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
+  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  return o;
+}
+void DropHeap(ParticleSystem& sys, int count) {
+  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), count, 7);
+}
+
 // A square of static particles in the plane z = z0, spacing `spacing`, half-width `half`.
 std::vector<Vector3f> StaticPlane(float z0, float spacing, float half) {
   std::vector<Vector3f> p;
@@ -216,11 +226,9 @@ TEST(Particles, DampingDissipatesEnergy) {
   EXPECT_LT(damped, 0.8 * elastic);
   EXPECT_GT(damped, 0.0);
   // A heap dropped into the box: total energy (kinetic + potential) only goes down.
-  ParticleOptions o;
-  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
-  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  const ParticleOptions o = InBox(ParticleOptions());
   ParticleSystem sys(o);
-  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  DropHeap(sys, 300);
   auto total = [&] {
     const ParticleStats st = sys.Stats();
     return st.kinetic_energy + st.potential_energy;
@@ -584,11 +592,9 @@ TEST_P(BySolver, SleepingParticlesWakeWhenPushed) {
 }
 
 TEST(Particles, SleepingHeapSettlesAndHoldsItsEnergy) {
-  ParticleOptions o;
-  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
-  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  const ParticleOptions o = InBox(ParticleOptions());
   ParticleSystem sys(o);
-  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  DropHeap(sys, 300);
   auto total = [&] {
     const ParticleStats st = sys.Stats();
     return st.kinetic_energy + st.potential_energy;
@@ -643,16 +649,14 @@ TEST(SoftSolver, CollisionsNeverGainEnergyAndDampingDissipates) {
 // never gain energy, rest by the contacts alone with sleeping off and fall asleep with it on.
 TEST(SoftSolver, DroppedLayerFallsRestsAndSleeps) {
   for (const bool sleeping : {false, true}) {
-    ParticleOptions o = ParticleOptions::Soft();
+    ParticleOptions o = InBox(ParticleOptions::Soft());
     if (!sleeping) o.sleep_speed_mps = 0;
-    o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
-    o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
     // The explicit solver would need four times the sub-steps for this spring.
     ParticleOptions explicit_o = o;
     explicit_o.solver = ContactSolver::kExplicit;
     EXPECT_THROW(explicit_o.Check(), Error);
     ParticleSystem sys(o);
-    sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 100, 7);
+    DropHeap(sys, 100);
     auto total = [&] {
       const ParticleStats st = sys.Stats();
       return st.kinetic_energy + st.potential_energy;
@@ -764,11 +768,9 @@ TEST(Particles, ClusterCollisionConservesMomentumWithHalfLists) {
 // step_times() accounts for every sub-step and splits it into its parts (the rebuilds of a
 // falling heap, the passes); ResetStepTimes() starts the sums again.
 TEST(Particles, StepTimesAccountForEverySubStep) {
-  ParticleOptions o;
-  o.bounds_min_m = Vector3f(-0.1f, -0.1f, 0.0f);
-  o.bounds_max_m = Vector3f(0.1f, 0.1f, 0.5f);
+  const ParticleOptions o = InBox(ParticleOptions());
   ParticleSystem sys(o);
-  sys.Spawn(Vector3f(-0.1f, -0.1f, 0.1f), Vector3f(0.1f, 0.1f, 0.5f), 300, 7);
+  DropHeap(sys, 300);
   for (int s = 0; s < 5; ++s) sys.Step();
   const StepTimes& t = sys.step_times();
   EXPECT_EQ(t.substeps, 5 * o.substeps);
