@@ -17,4 +17,12 @@ inline double MillisecondsSince(SteadyClock::time_point a) {
   return MillisecondsBetween(a, SteadyClock::now());
 }
 
+/// Milliseconds from t to now, and t moved to now (consecutive stages timed with one clock).
+inline double MillisecondsLap(SteadyClock::time_point& t) {
+  const SteadyClock::time_point now = SteadyClock::now();
+  const double ms = MillisecondsBetween(t, now);
+  t = now;
+  return ms;
+}
+
 }  // namespace ff

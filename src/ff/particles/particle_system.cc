@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -16,6 +15,7 @@
 
 #include "ff/core/error.h"
 #include "ff/core/parallel.h"
+#include "ff/core/timing.h"
 
 namespace ff::particles {
 
@@ -1177,28 +1177,14 @@ void ParticleSystem::Step() {
   time_s_ += options_.dt_s;
 }
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-
-// Milliseconds since t, and t moved to now.
-double Lap(Clock::time_point& t) {
-  const Clock::time_point now = Clock::now();
-  const double ms = std::chrono::duration<double, std::milli>(now - t).count();
-  t = now;
-  return ms;
-}
-
-}  // namespace
-
 void ParticleSystem::BeginSubStep() {
   ++times_.substeps;
   if (!rebuild_) return;
-  Clock::time_point t = Clock::now();
+  SteadyClock::time_point t = SteadyClock::now();
   Rebin();
-  times_.rebin_ms += Lap(t);
+  times_.rebin_ms += MillisecondsLap(t);
   BuildLists();
-  times_.lists_ms += Lap(t);
+  times_.lists_ms += MillisecondsLap(t);
   rebuild_ = false;
 }
 
@@ -1225,19 +1211,19 @@ void ParticleSystem::EndSubStep(bool woke, bool moved_far) {
 void ParticleSystem::SubStep(float h) {
   if (n_ == 0) return;
   BeginSubStep();
-  Clock::time_point t = Clock::now();
+  SteadyClock::time_point t = SteadyClock::now();
   const StepConstants kc = Constants();
   std::atomic<bool> moved_far{false}, woke{false}, slept{false};
   if (!fast_list_.empty()) {
     bool fast_woke = false;
     FastPass(h, fast_woke);
     if (fast_woke) woke.store(true);
-    times_.fast_ms += Lap(t);
+    times_.fast_ms += MillisecondsLap(t);
   }
   ContactPass(kc);
-  times_.contact_ms += Lap(t);
+  times_.contact_ms += MillisecondsLap(t);
   IntegratePass(kc, h, moved_far, woke, slept);
-  times_.integrate_ms += Lap(t);
+  times_.integrate_ms += MillisecondsLap(t);
   std::swap(x_, tx_);
   std::swap(y_, ty_);
   std::swap(z_, tz_);
@@ -1253,7 +1239,7 @@ void ParticleSystem::SubStep(float h) {
   ++list_age_;
   if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
   EndSubStep(woke.load(), rebuild);
-  times_.other_ms += Lap(t);
+  times_.other_ms += MillisecondsLap(t);
 }
 
 bool ParticleSystem::MoveFarToFastPath() {
