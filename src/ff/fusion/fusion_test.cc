@@ -249,32 +249,104 @@ TEST(Raycast, FusedSphereNormalsMatchAnalytic) {
     const Image<float> depth = scene.RenderDepth(k, pose);
     IntegrateDepth(depth, k, pose, 1.3f, opt, vol);
   }
-  ModelMaps maps;
-  Raycast(vol, k, Rigid3d(), opt.truncation_m, RaycastOptions{}, maps);
-  int n = 0;
-  double worst_deg = 0, worst_mm = 0;
-  std::vector<double> errors_deg;
+  // Both normal sources: the TSDF gradient at the crossing (renders) and the vertex map's
+  // central differences (the tracking raycast's default).
+  for (const bool vertex_normals : {false, true}) {
+    SCOPED_TRACE(vertex_normals ? "vertex-map normals" : "gradient normals");
+    RaycastOptions ro;
+    ro.vertex_normals = vertex_normals;
+    ModelMaps maps;
+    Raycast(vol, k, Rigid3d(), opt.truncation_m, ro, maps);
+    int n = 0;
+    double worst_deg = 0, worst_mm = 0;
+    std::vector<double> errors_deg;
+    for (int y = 0; y < k.height; ++y)
+      for (int x = 0; x < k.width; ++x) {
+        if (maps.depth(x, y) <= 0) continue;
+        const Eigen::Vector3d p = maps.vertices(x, y).cast<double>();
+        const Eigen::Vector3d nt = (p - c).normalized();
+        if (nt.dot(Eigen::Vector3d(0, 0, -1)) < 0.6) continue;  // skip the grazing rim (> 53 deg)
+        const double deg =
+            std::acos(std::min(1.0, nt.dot(maps.normals(x, y).cast<double>()))) * 180 / M_PI;
+        worst_deg = std::max(worst_deg, deg);
+        errors_deg.push_back(deg);
+        worst_mm = std::max(worst_mm, std::abs((p - c).norm() - r) * 1000);
+        ++n;
+      }
+    EXPECT_GT(n, 1000);
+    std::sort(errors_deg.begin(), errors_deg.end());
+    const double p50 = errors_deg[errors_deg.size() / 2];
+    const double p90 = errors_deg[errors_deg.size() * 90 / 100];
+    std::printf("%s normals: median %.2f deg, p90 %.2f, worst %.2f\n",
+                vertex_normals ? "vertex-map" : "gradient", p50, p90, worst_deg);
+    // Views that see a point obliquely clamp it sooner (the TSDF is a ray distance), which bends
+    // the gradient near the rim of this raycast: 90 % of the normals are within 2 deg.
+    // The vertex map's differences span two pixels (3.8 mm here, under a voxel), so they see
+    // the zero crossing's small ripples a little more than the gradient's 2-voxel stencil.
+    EXPECT_LT(p50, vertex_normals ? 1.5 : 1.0) << "worst " << worst_deg;
+    EXPECT_LT(p90, vertex_normals ? 4.0 : 2.0) << "worst " << worst_deg;
+    EXPECT_LT(worst_mm, 2.5);  // half a voxel
+  }
+}
+
+TEST(Raycast, VertexNormalsFallBackToTheGradientAtDepthEdges) {
+  // A box 30 cm in front of a wall: its outline is a depth edge all round. The vertex-map
+  // normals must leave every hit as it is, agree with the gradient on the flat faces, and take
+  // the gradient itself next to the edges and at the image border (no normal across a jump).
+  const Intrinsics k(262.5, 262.5, 159.5, 119.5, 320, 240);
+  testing::AnalyticScene scene;
+  scene.planes.push_back({Eigen::Vector3d(0, 0, -1), -1.6});  // z = 1.6
+  scene.boxes.push_back({Eigen::Vector3d(-0.2, -0.15, 1.2), Eigen::Vector3d(0.2, 0.15, 1.3)});
+  TsdfVolume vol(Eigen::Vector3i(256, 256, 128), 0.0078125f, Eigen::Vector3f(-1.0f, -1.0f, 0.8f));
+  IntegrationOptions opt;
+  opt.truncation_m = 0.025f;
+  for (int v = 0; v < 5; ++v) {
+    const Rigid3d pose(Eigen::AngleAxisd(0.04 * (v - 2), Eigen::Vector3d::UnitY()).toRotationMatrix(),
+                       Eigen::Vector3d(0.02 * (v - 2), 0, 0));
+    IntegrateDepth(scene.RenderDepth(k, pose), k, pose, 2.0f, opt, vol);
+  }
+  RaycastOptions ro;
+  ro.vertex_normals = false;
+  ModelMaps grad, vert;
+  Raycast(vol, k, Rigid3d(), opt.truncation_m, ro, grad);
+  ro.vertex_normals = true;
+  Raycast(vol, k, Rigid3d(), opt.truncation_m, ro, vert);
+  const float jump = 4 * vol.voxel_size();
+  int hits = 0, edge = 0, flat = 0;
+  std::vector<double> flat_deg;
   for (int y = 0; y < k.height; ++y)
     for (int x = 0; x < k.width; ++x) {
-      if (maps.depth(x, y) <= 0) continue;
-      const Eigen::Vector3d p = maps.vertices(x, y).cast<double>();
-      const Eigen::Vector3d nt = (p - c).normalized();
-      if (nt.dot(Eigen::Vector3d(0, 0, -1)) < 0.6) continue;  // skip the grazing rim (> 53 deg)
-      const double deg = std::acos(std::min(1.0, nt.dot(maps.normals(x, y).cast<double>()))) * 180 / M_PI;
-      worst_deg = std::max(worst_deg, deg);
-      errors_deg.push_back(deg);
-      worst_mm = std::max(worst_mm, std::abs((p - c).norm() - r) * 1000);
-      ++n;
+      ASSERT_EQ(grad.depth(x, y), vert.depth(x, y)) << x << "," << y;
+      if (grad.depth(x, y) <= 0) continue;
+      ++hits;
+      EXPECT_EQ(grad.vertices(x, y), vert.vertices(x, y));
+      const float d = grad.depth(x, y);
+      bool near_edge = x == 0 || y == 0 || x + 1 == k.width || y + 1 == k.height;
+      for (const auto& o : {Eigen::Vector2i(-1, 0), Eigen::Vector2i(1, 0), Eigen::Vector2i(0, -1),
+                            Eigen::Vector2i(0, 1)}) {
+        if (near_edge) break;
+        const float dn = grad.depth(x + o.x(), y + o.y());
+        near_edge = !(dn > 0) || std::abs(dn - d) > jump;
+      }
+      const double deg =
+          std::acos(std::min(1.0f, grad.normals(x, y).dot(vert.normals(x, y)))) * 180 / M_PI;
+      if (near_edge) {
+        ++edge;
+        EXPECT_LT(deg, 0.05) << "edge pixel " << x << "," << y;  // the same gradient
+      } else {
+        ++flat;
+        flat_deg.push_back(deg);
+        // Unit length, facing the camera.
+        EXPECT_NEAR(vert.normals(x, y).norm(), 1.0f, 1e-5f);
+        EXPECT_LT(vert.normals(x, y).z(), -0.5f);  // the camera looks along +z
+      }
     }
-  EXPECT_GT(n, 1000);
-  std::sort(errors_deg.begin(), errors_deg.end());
-  const double p50 = errors_deg[errors_deg.size() / 2];
-  const double p90 = errors_deg[errors_deg.size() * 90 / 100];
-  // Views that see a point obliquely clamp it sooner (the TSDF is a ray distance), which bends
-  // the gradient near the rim of this raycast: 90 % of the normals are within 2 deg.
-  EXPECT_LT(p50, 1.0) << "worst " << worst_deg;
-  EXPECT_LT(p90, 2.0) << "worst " << worst_deg;
-  EXPECT_LT(worst_mm, 2.5);  // half a voxel
+  EXPECT_GT(hits, 60000);
+  EXPECT_GT(edge, 500);  // the box's outline and the border
+  ASSERT_GT(flat, 50000);
+  std::sort(flat_deg.begin(), flat_deg.end());
+  EXPECT_LT(flat_deg[flat_deg.size() / 2], 0.5);  // flat faces: both are the face normal
+  EXPECT_LT(flat_deg[flat_deg.size() * 95 / 100], 5.0);
 }
 
 TEST(Icp, JacobianMatchesNumericDifferentiation) {

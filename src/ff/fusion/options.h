@@ -71,6 +71,13 @@ struct RaycastOptions {
   // stop showing as holes, at some cost in the crossing's precision there (off for tracking;
   // the interaction layer turns it on, as touch needs the surface under a fingertip).
   bool nearest_fallback = false;
+  // Normals from the raycast's own vertex map (central differences of the neighbouring hits;
+  // the TSDF gradient only at depth edges and image borders) instead of the TSDF gradient at
+  // every crossing: about 0.83 of the raycast's time. On for the tracking raycast (ICP's
+  // point-to-plane normals, as InfiniTAM's tracker); renders (Pipeline::RaycastModel) and the
+  // interaction layer's raycasts turn it off, their shading and touch normals use the
+  // gradient's smoother normals.
+  bool vertex_normals = true;
   void Check() const;
 };
 

@@ -14,7 +14,8 @@ FF_JSON_OPTIONS(TrackingOptions, base_level, iterations, max_distance_m, max_nor
                 convergence_translation_m, convergence_rotation_deg)
 FF_JSON_OPTIONS(VolumeOptions, resolution, size_m, front_distance_m)
 FF_JSON_OPTIONS(IntegrationOptions, truncation_m, max_weight, integrate_color)
-FF_JSON_OPTIONS(RaycastOptions, near_m, far_m, step_fraction, hint_margin_m, use_start_hint)
+FF_JSON_OPTIONS(RaycastOptions, near_m, far_m, step_fraction, hint_margin_m, use_start_hint,
+                vertex_normals)
 FF_JSON_OPTIONS(FusionOptions, depth, tracking, volume, integration, raycast)
 
 nlohmann::json ToJson(const FusionOptions& options) { return options; }

@@ -107,8 +107,9 @@ FrameResult Pipeline::process(const Frame& frame) {
 
 void Pipeline::RaycastModel(const Rigid3d& world_from_cam, const Intrinsics& intrinsics,
                             ModelMaps& maps) const {
-  Raycast(volume_, intrinsics, world_from_cam, options_.integration.truncation_m, options_.raycast,
-          maps);
+  RaycastOptions render = options_.raycast;
+  render.vertex_normals = false;  // shading shows the gradient's smoother normals
+  Raycast(volume_, intrinsics, world_from_cam, options_.integration.truncation_m, render, maps);
 }
 
 Mesh Pipeline::ExtractMesh() const { return fusion::ExtractMesh(volume_); }

@@ -1,6 +1,7 @@
 #include "ff/fusion/raycast.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include "ff/core/error.h"
@@ -121,12 +122,53 @@ struct RayHit {
   float t;
 };
 
+// The unit normal of the surface crossing at grid position `g` (voxel (i, j, k) spanning
+// [i, i + 1)): the TSDF gradient (CrossingGradient), or as a last resort differences of the
+// voxels around g's voxel. False when neither exists.
+bool CrossingNormal(const TsdfVolume& vol, const Eigen::Vector3f& g, Eigen::Vector3f& normal) {
+  const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f);
+  const Eigen::Vector3i& dims = vol.dims();
+  Eigen::Vector3f grad;
+  bool ok = CrossingGradient(vol, g - half, grad);
+  if (!ok) {
+    const Eigen::Vector3i v(static_cast<int>(g.x()), static_cast<int>(g.y()),
+                            static_cast<int>(g.z()));
+    auto observed = [&](const Eigen::Vector3i& q, float& t) {
+      if ((q.array() < 0).any() || (q.array() >= dims.array()).any()) return false;
+      const uint32_t w = vol.at(q.x(), q.y(), q.z());
+      if (VoxelWeight(w) == 0) return false;
+      t = VoxelTsdf(w);
+      return true;
+    };
+    float t_v = 0;
+    ok = observed(v, t_v);
+    for (int a = 0; a < 3 && ok; ++a) {
+      Eigen::Vector3i e = Eigen::Vector3i::Zero();
+      e[a] = 1;
+      float t1 = 0, t0 = 0;
+      const bool ok1 = observed(v + e, t1), ok0 = observed(v - e, t0);
+      if (ok1 && ok0) {
+        grad[a] = t1 - t0;
+      } else if (ok1 || ok0) {
+        grad[a] = 2.0f * (ok1 ? t1 - t_v : t_v - t0);
+      } else {
+        ok = false;
+      }
+    }
+    if (!ok) return false;
+  }
+  const float len = grad.norm();
+  if (!(len > 0)) return false;
+  normal = grad / len;
+  return true;
+}
+
 // Marches one ray; Listing 4 without the compositing terms. The march runs in voxel units
 // (s = distance / voxel size, g = grid position with voxel (i, j, k) spanning [i, i + 1)) so a
 // step costs a few multiplies and one or eight loads.
 bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vector3f& d,
               float t_start, float t_end, float mu, float step_fraction, bool nearest_fallback,
-              RayHit& hit) {
+              bool want_normal, RayHit& hit) {
   const float vs = vol.voxel_size();
   const float inv_vs = 1.0f / vs;
   const Eigen::Vector3f og = (o - vol.origin()) * inv_vs;
@@ -206,46 +248,15 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
         sc = sa + fa * (sb - sa) / (fa - fb);
       }
       const float tc = sc * vs;
-      const Eigen::Vector3f pc = o + tc * d;
-      // Normal from the TSDF gradient at the crossing (CrossingGradient).
-      const Eigen::Vector3f gc = og + sc * d - half;
-      Eigen::Vector3f grad;
-      bool ok = CrossingGradient(vol, gc, grad);
-      if (!ok) {
-        // Last resort: differences of the voxels around the crossing's nearest voxel.
-        const Eigen::Vector3f gn = og + sc * d;
-        const Eigen::Vector3i v(static_cast<int>(gn.x()), static_cast<int>(gn.y()),
-                                static_cast<int>(gn.z()));
-        auto observed = [&](const Eigen::Vector3i& q, float& t) {
-          if ((q.array() < 0).any() || (q.array() >= dims.array()).any()) return false;
-          const uint32_t w = vol.at(q.x(), q.y(), q.z());
-          if (VoxelWeight(w) == 0) return false;
-          t = VoxelTsdf(w);
-          return true;
-        };
-        float t_v = 0;
-        ok = observed(v, t_v);
-        for (int a = 0; a < 3 && ok; ++a) {
-          Eigen::Vector3i e = Eigen::Vector3i::Zero();
-          e[a] = 1;
-          float t1 = 0, t0 = 0;
-          const bool ok1 = observed(v + e, t1), ok0 = observed(v - e, t0);
-          if (ok1 && ok0) {
-            grad[a] = t1 - t0;
-          } else if (ok1 || ok0) {
-            grad[a] = 2.0f * (ok1 ? t1 - t_v : t_v - t0);
-          } else {
-            ok = false;
-          }
-        }
-        if (!ok) return false;
-      }
-      const float len = grad.norm();
-      if (!(len > 0)) return false;
-      hit.point = pc;
-      hit.normal = grad / len;
+      hit.point = o + tc * d;
       hit.t = tc;
-      return true;
+      // Normal from the TSDF gradient at the crossing (CrossingNormal), unless the caller
+      // takes the normals from the vertex map.
+      if (!want_normal) {
+        hit.normal.setZero();
+        return true;
+      }
+      return CrossingNormal(vol, og + sc * d, hit.normal);
     }
     prev_valid = true;
     prev_s = s;
@@ -253,6 +264,66 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
     s += std::max(1.0f, f * mu_v * step_fraction);
   }
   return false;
+}
+
+// Normals of the tracking raycast from its own vertex map (as InfiniTAM's tracker): the cross
+// product of the central differences along x and y where all four neighbours are hits on the
+// same surface (no camera-z jump over kMaxJumpVoxels voxels to either side), facing the
+// camera; elsewhere (image borders, depth edges, holes) the crossing's TSDF gradient as the
+// march would have computed it. A hit without either loses its vertex and depth, as a ray whose
+// normal fails in the march.
+void VertexMapNormals(const TsdfVolume& volume, const Eigen::Vector3f& camera, ModelMaps& out) {
+  constexpr float kMaxJumpVoxels = 4.0f;
+  const int w = out.depth.width(), h = out.depth.height();
+  const float max_jump = kMaxJumpVoxels * volume.voxel_size();
+  const float inv_vs = 1.0f / volume.voxel_size();
+  std::atomic<bool> lost{false};
+  ParallelFor(0, h, [&](int y) {
+    const float* dc = out.depth.row(y);
+    const float* du = out.depth.row(std::max(y - 1, 0));
+    const float* dd = out.depth.row(std::min(y + 1, h - 1));
+    const Eigen::Vector3f* vc = out.vertices.row(y);
+    const Eigen::Vector3f* vu = out.vertices.row(std::max(y - 1, 0));
+    const Eigen::Vector3f* vd = out.vertices.row(std::min(y + 1, h - 1));
+    Eigen::Vector3f* nr = out.normals.row(y);
+    const bool inner_row = y > 0 && y + 1 < h;
+    for (int x = 0; x < w; ++x) {
+      const float d = dc[x];
+      if (!(d > 0)) continue;  // no hit: the march left zeros
+      Eigen::Vector3f n = Eigen::Vector3f::Zero();
+      bool ok = false;
+      if (inner_row && x > 0 && x + 1 < w) {
+        const float dl = dc[x - 1], dr = dc[x + 1], dup = du[x], ddn = dd[x];
+        if (dl > 0 && dr > 0 && dup > 0 && ddn > 0 && std::abs(dl - d) <= max_jump &&
+            std::abs(dr - d) <= max_jump && std::abs(dup - d) <= max_jump &&
+            std::abs(ddn - d) <= max_jump) {
+          n = (vc[x + 1] - vc[x - 1]).cross(vd[x] - vu[x]);
+          const float len = n.norm();
+          if (len > 0) {
+            n /= len;
+            if (n.dot(camera - vc[x]) < 0) n = -n;
+            ok = true;
+          }
+        }
+      }
+      if (!ok) ok = CrossingNormal(volume, (vc[x] - volume.origin()) * inv_vs, n);
+      if (!ok) {
+        n.setZero();
+        lost.store(true, std::memory_order_relaxed);
+      }
+      nr[x] = n;
+    }
+  });
+  if (!lost.load()) return;
+  // Clear the hits that got no normal (after the pass: their vertices were neighbours above).
+  ParallelFor(0, h, [&](int y) {
+    for (int x = 0; x < w; ++x) {
+      if (out.depth(x, y) > 0 && out.normals(x, y).isZero()) {
+        out.vertices(x, y).setZero();
+        out.depth(x, y) = 0.0f;
+      }
+    }
+  });
 }
 
 }  // namespace
@@ -305,7 +376,7 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
           }
           ok = ok && t0 < t1 &&
                MarchRay(volume, o, d, t0, t1, truncation_m, options.step_fraction,
-                        options.nearest_fallback, hit);
+                        options.nearest_fallback, !options.vertex_normals, hit);
         }
         if (ok) {
           out.vertices(x, y) = hit.point;
@@ -319,6 +390,7 @@ void Raycast(const TsdfVolume& volume, const Intrinsics& intrinsics, const Rigid
       }
     }
   });
+  if (options.vertex_normals) VertexMapNormals(volume, o, out);
 }
 
 void ComputeRaycastHint(ImageView<const float> live_depth, ImageView<const float> previous_depth,

@@ -2,8 +2,11 @@
 //
 // Rays march from the camera, jump over empty 8^3 blocks, take steps proportional to the TSDF
 // in free space, and refine the zero crossing by linear interpolation of trilinear samples;
-// normals come from the TSDF gradient. Output: world-frame vertex and normal maps (the model
-// that the next frame's ICP aligns to) and shaded renders from any pose.
+// normals come from the TSDF gradient at the crossing, or (RaycastOptions::vertex_normals, the
+// tracking raycast's default) from central differences of the raycast's own vertex map, with
+// the gradient only where a neighbour is missing or across a depth jump. Output: world-frame
+// vertex and normal maps (the model that the next frame's ICP aligns to) and shaded renders
+// from any pose.
 #pragma once
 
 #include <Eigen/Core>

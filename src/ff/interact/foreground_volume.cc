@@ -147,6 +147,7 @@ void ForegroundVolume::Process(const fusion::DepthPyramid& fg, ImageView<const f
     for (int x = 0; x < live.width(); ++x) hint_(x, y) = live(x, y) > 0 ? live(x, y) : -1.f;
   fusion::RaycastOptions ro = fusion_.raycast;
   ro.hint_margin_m = std::min(ro.hint_margin_m, 0.05f);
+  ro.vertex_normals = false;  // the thin foreground (fingers) has edges everywhere
   fusion::Raycast(volume_, fg.intrinsics[base], fg_from_cam, options_.truncation_m, ro, model_,
                   &hint_);
   model_world_ = model_;

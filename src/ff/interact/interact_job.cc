@@ -214,8 +214,10 @@ nlohmann::json RunInteractJob(const InteractJobOptions& options) {
   WriteTumTrajectory((out / "trajectory.tum").string(), trajectory);
   if (!ground_truth.empty()) WriteTumTrajectory((out / "groundtruth.tum").string(), ground_truth);
   fusion::ModelMaps maps;
+  fusion::RaycastOptions render_options = options.fuse.fusion.raycast;
+  render_options.vertex_normals = false;
   fusion::Raycast(pipeline.volume(), pipeline.measurement().intrinsics[0], pipeline.world_from_cam(),
-                  options.fuse.fusion.integration.truncation_m, options.fuse.fusion.raycast, maps);
+                  options.fuse.fusion.integration.truncation_m, render_options, maps);
   Image<Rgb8> render;
   fusion::ShadePhong(maps, render);
   WritePngRgb((out / "render.png").string(), render);

@@ -661,6 +661,7 @@ struct RealWall {
     }
     fusion::RaycastOptions ro;
     ro.use_start_hint = false;
+    ro.vertex_normals = false;
     fusion::Raycast(volume, k, Rigid3d(), trunc, ro, maps);
   }
 };

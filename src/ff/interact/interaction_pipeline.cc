@@ -82,6 +82,8 @@ InteractionPipeline::InteractionPipeline(const fusion::FusionOptions& fusion,
   fusion_.Check();
   // Touch needs the background under a fingertip even on steep, curved surfaces.
   if (options_.touch.fill_steep_background) fusion_.raycast.nearest_fallback = true;
+  // Touch points carry the surface normal: the TSDF gradient's, at every crossing.
+  fusion_.raycast.vertex_normals = false;
   const float voxel = fusion_.volume.size_m / fusion_.volume.resolution;
   volume_ = fusion::TsdfVolume(Eigen::Vector3i::Constant(fusion_.volume.resolution), voxel,
                                fusion::VolumeOrigin(fusion_.volume));

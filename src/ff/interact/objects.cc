@@ -186,6 +186,7 @@ void ObjectMonitor::Track(TrackedObject& o, const fusion::DepthPyramid& frame,
   const Rigid3d object_from_cam = o.world_from_object.inverse() * world_from_cam;
   fusion::RaycastOptions ro = fusion_.raycast;
   ro.use_start_hint = false;
+  ro.vertex_normals = false;
   fusion::Raycast(o.volume, frame.intrinsics[base], object_from_cam,
                   fusion_.integration.truncation_m, ro, o.model);
 }
