@@ -322,9 +322,13 @@ nlohmann::json TrackingStudy(const TouchEvalOptions& options, std::vector<double
   so.seed = 7;
   double ate_without = 0, ate_with = 0;
   {
+    // The same raycast as the interaction pipeline's (TSDF-gradient normals), so that the
+    // segmentation is the only difference between the two runs.
+    fusion::FusionOptions plain = options.fusion;
+    plain.raycast.vertex_normals = false;
     sim::SimSource source(so);
     const fusion::FuseJobResult r = fusion::FuseSource(
-        source, options.fusion, 0, [&](int64_t done, int64_t total, double) {
+        source, plain, 0, [&](int64_t done, int64_t total, double) {
           Progress(options.progress, "tracking study (plain)", static_cast<int>(done),
                    static_cast<int>(total));
         });
