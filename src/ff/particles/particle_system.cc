@@ -850,7 +850,7 @@ void ParticleSystem::Rebin() {
   std::swap(still_, tstill_);
 }
 
-uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
+uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch, bool upper_only) {
   // The dynamic and foreground parts with the lists' present skin; the static part (cached
   // across rebuilds) always with the full one.
   const float cut = 2 * options_.radius_m + skin_, cut2 = cut * cut;
@@ -887,10 +887,22 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch) {
   {
     const uint8_t* skip = fast_list_.empty() ? nullptr : fast_.data();
     const NeighbourRuns& runs = scratch.dyn;
+    const uint32_t self = static_cast<uint32_t>(i);
     uint32_t lo = 0;
-    for (int r = 0; r < runs.count; ++r)
-      FilterRunSplit(x0_.data(), y0_.data(), z0_.data(), runs.begin[r], runs.end[r], px, py, pz,
-                     cut2, static_cast<uint32_t>(i), skip, out, count, scratch.lower, lo, cap32);
+    if (upper_only) {
+      // The same slots j > i in the same order as the split's upper half, without scanning
+      // the runs below i (about half the candidates).
+      for (int r = 0; r < runs.count; ++r) {
+        const uint32_t b = std::max(runs.begin[r], self + 1);
+        if (b < runs.end[r])
+          FilterRun(x0_.data(), y0_.data(), z0_.data(), b, runs.end[r], px, py, pz, cut2, self,
+                    skip, out, count, cap32);
+      }
+    } else {
+      for (int r = 0; r < runs.count; ++r)
+        FilterRunSplit(x0_.data(), y0_.data(), z0_.data(), runs.begin[r], runs.end[r], px, py,
+                       pz, cut2, self, skip, out, count, scratch.lower, lo, cap32);
+    }
     list_up_[i] = count;
     if (count + lo <= cap32) std::copy_n(scratch.lower, lo, out + count);
     count += lo;
@@ -972,6 +984,10 @@ void ParticleSystem::BuildLists() {
     fast_list_.clear();
   }
   const bool has_fg = fg_.size() > 0;
+  // Without a skin the lists last one sub-step; while nothing sleeps then, no list's lower half
+  // (the pairs j < i) is read before the next rebuild.
+  upper_lists_ = !soft && skin_ == 0 && !(options_.sleep_speed_mps > 0 && maybe_asleep_);
+  const bool upper_only = upper_lists_;
   constexpr int kBatch = 128;  // particles per task (they share a ListScratch)
   for (;;) {
     const std::size_t cap = static_cast<std::size_t>(list_cap_);
@@ -1016,7 +1032,7 @@ void ParticleSystem::BuildLists() {
           if (!fg_near) continue;
           still_[i] = 1;  // awake, not moving
         }
-        const uint32_t total = ListOf(i, scratch);
+        const uint32_t total = ListOf(i, scratch, upper_only);
         if (total > cap) {
           uint32_t m = most.load(std::memory_order_relaxed);
           while (total > m && !most.compare_exchange_weak(m, total, std::memory_order_relaxed)) {
@@ -1238,7 +1254,8 @@ void ParticleSystem::SubStep(float h) {
   // Step() lists without a skin, rebuilt every sub-step, which are half as long.
   ++list_age_;
   if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
-  EndSubStep(woke.load(), rebuild);
+  // Lists without their lower halves serve no sleeping particle: rebuild once one sleeps.
+  EndSubStep(woke.load(), rebuild || (upper_lists_ && maybe_asleep_));
   times_.other_ms += MillisecondsLap(t);
 }
 
