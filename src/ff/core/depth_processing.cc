@@ -173,8 +173,15 @@ void ComputeVertexMap(ImageView<const float> depth, const Intrinsics& intrinsics
   });
 }
 
-void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
-                      ImageView<Eigen::Vector3f> normals, float max_depth_jump_m) {
+namespace {
+
+// Central-difference normals of `vertices`; depth(x, y) is the camera z of vertex (x, y) (0 =
+// missing). The normals face `camera`; zero at the border, next to a missing neighbour and
+// across a jump of more than max_jump.
+template <typename Depth>
+void CentralDifferenceNormals(ImageView<const Eigen::Vector3f> vertices, const Depth& depth,
+                              const Eigen::Vector3f& camera, ImageView<Eigen::Vector3f> normals,
+                              float max_jump) {
   FF_CHECK(normals.width() == vertices.width() && normals.height() == vertices.height(),
            "ComputeNormalMap: size mismatch");
   const int w = vertices.width(), h = vertices.height();
@@ -190,11 +197,12 @@ void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
     n[0].setZero();
     n[w - 1].setZero();
     for (int x = 1; x < w - 1; ++x) {
-      const float zc = mid[x].z();
-      const float zl = mid[x - 1].z(), zr = mid[x + 1].z(), zu = up[x].z(), zd = down[x].z();
-      if (zc <= 0 || zl <= 0 || zr <= 0 || zu <= 0 || zd <= 0 ||
-          std::abs(zl - zc) > max_depth_jump_m || std::abs(zr - zc) > max_depth_jump_m ||
-          std::abs(zu - zc) > max_depth_jump_m || std::abs(zd - zc) > max_depth_jump_m) {
+      const float zc = depth(x, y);
+      const float zl = depth(x - 1, y), zr = depth(x + 1, y), zu = depth(x, y - 1),
+                  zd = depth(x, y + 1);
+      if (zc <= 0 || zl <= 0 || zr <= 0 || zu <= 0 || zd <= 0 || std::abs(zl - zc) > max_jump ||
+          std::abs(zr - zc) > max_jump || std::abs(zu - zc) > max_jump ||
+          std::abs(zd - zc) > max_jump) {
         n[x].setZero();
         continue;
       }
@@ -205,10 +213,28 @@ void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
         continue;
       }
       c /= len;
-      if (c.dot(mid[x]) > 0) c = -c;  // face the camera
+      if (c.dot(mid[x] - camera) > 0) c = -c;  // face the camera
       n[x] = c;
     }
   });
+}
+
+}  // namespace
+
+void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
+                      ImageView<Eigen::Vector3f> normals, float max_depth_jump_m) {
+  CentralDifferenceNormals(
+      vertices, [&](int x, int y) { return vertices(x, y).z(); }, Eigen::Vector3f::Zero(), normals,
+      max_depth_jump_m);
+}
+
+void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices, ImageView<const float> depth,
+                      const Eigen::Vector3f& camera, ImageView<Eigen::Vector3f> normals,
+                      float max_depth_jump_m) {
+  FF_CHECK(depth.width() == vertices.width() && depth.height() == vertices.height(),
+           "ComputeNormalMap: depth size mismatch");
+  CentralDifferenceNormals(
+      vertices, [&](int x, int y) { return depth(x, y); }, camera, normals, max_depth_jump_m);
 }
 
 }  // namespace ff

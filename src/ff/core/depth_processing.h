@@ -50,4 +50,11 @@ void ComputeVertexMap(ImageView<const float> depth, const Intrinsics& intrinsics
 void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices,
                       ImageView<Eigen::Vector3f> normals, float max_depth_jump_m = 0.05f);
 
+/// The same for a vertex map in any frame (a raycast's world-frame map): `depth` (camera z,
+/// 0 = missing) decides which neighbours exist and where the depth jumps, and the normals face
+/// `camera`, the camera centre in the vertices' frame.
+void ComputeNormalMap(ImageView<const Eigen::Vector3f> vertices, ImageView<const float> depth,
+                      const Eigen::Vector3f& camera, ImageView<Eigen::Vector3f> normals,
+                      float max_depth_jump_m);
+
 }  // namespace ff

@@ -51,6 +51,38 @@ TEST(DepthProcessing, NormalsVanishAtDepthJumpsAndHoles) {
   EXPECT_NEAR(nm(3, 10).norm(), 1.0f, 1e-5);
 }
 
+TEST(DepthProcessing, WorldFrameNormalMapIsTheRotatedCameraFrameOne) {
+  // A plane with a step (a depth jump) and a hole, seen from a camera at `t` rotated by R: the
+  // world-frame overload (depth for the jumps, the camera centre for the facing) gives the
+  // camera-frame normals rotated into the world, and zeros in the same places.
+  Image<float> depth = PlaneDepth(Eigen::Vector3f(0.2f, -0.3f, 1.0f).normalized(), 1.5f);
+  for (int y = 0; y < kK.height; ++y)
+    for (int x = kK.width / 2; x < kK.width; ++x) depth(x, y) += 0.3f;
+  depth(12, 9) = 0.0f;
+  VertexMap cam(kK.width, kK.height), world(kK.width, kK.height);
+  NormalMap n_cam(kK.width, kK.height), n_world(kK.width, kK.height);
+  ComputeVertexMap(depth, kK, cam);
+  ComputeNormalMap(cam, n_cam, 0.05f);
+  const Eigen::Matrix3f R = Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1, 2, 3).normalized()).toRotationMatrix();
+  // The camera 3 m in front of the world origin, which lies behind the plane (1.5 m away): facing
+  // the origin instead of the camera would flip every normal.
+  const Eigen::Vector3f t = R * Eigen::Vector3f(0.1f, -0.2f, -3.0f);
+  for (int y = 0; y < kK.height; ++y)
+    for (int x = 0; x < kK.width; ++x) world(x, y) = depth(x, y) > 0 ? Eigen::Vector3f(R * cam(x, y) + t) : Eigen::Vector3f::Zero();
+  ComputeNormalMap(world, depth, t, n_world, 0.05f);
+  int zeros = 0;
+  for (int y = 0; y < kK.height; ++y)
+    for (int x = 0; x < kK.width; ++x) {
+      if (n_cam(x, y).isZero()) {
+        ++zeros;
+        EXPECT_TRUE(n_world(x, y).isZero()) << x << "," << y;
+      } else {
+        EXPECT_LT((n_world(x, y) - R * n_cam(x, y)).norm(), 1e-4f) << x << "," << y;
+      }
+    }
+  EXPECT_GT(zeros, 2 * (kK.width + kK.height));  // border, the step's two columns, the hole
+}
+
 TEST(DepthProcessing, BilateralSmoothsNoiseButKeepsEdges) {
   std::mt19937 rng(3);
   std::normal_distribution<float> noise(0.0f, 0.005f);

@@ -1,7 +1,6 @@
 #include "ff/fusion/raycast.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 
 #include "ff/core/error.h"
@@ -266,61 +265,26 @@ bool MarchRay(const TsdfVolume& vol, const Eigen::Vector3f& o, const Eigen::Vect
   return false;
 }
 
-// Normals of the tracking raycast from its own vertex map (as InfiniTAM's tracker): the cross
-// product of the central differences along x and y where all four neighbours are hits on the
-// same surface (no camera-z jump over kMaxJumpVoxels voxels to either side), facing the
-// camera; elsewhere (image borders, depth edges, holes) the crossing's TSDF gradient as the
-// march would have computed it. A hit without either loses its vertex and depth, as a ray whose
-// normal fails in the march.
+// Normals of the tracking raycast from its own vertex map (as InfiniTAM's tracker):
+// ComputeNormalMap's central differences where all four neighbours are hits within
+// kMaxJumpVoxels of camera depth; elsewhere (image borders, depth edges, holes) the crossing's
+// TSDF gradient as the march would have computed it. A hit without either loses its vertex and
+// depth, as a ray whose normal fails in the march.
 void VertexMapNormals(const TsdfVolume& volume, const Eigen::Vector3f& camera, ModelMaps& out) {
   constexpr float kMaxJumpVoxels = 4.0f;
-  const int w = out.depth.width(), h = out.depth.height();
-  const float max_jump = kMaxJumpVoxels * volume.voxel_size();
+  ComputeNormalMap(out.vertices, out.depth, camera, out.normals,
+                   kMaxJumpVoxels * volume.voxel_size());
   const float inv_vs = 1.0f / volume.voxel_size();
-  std::atomic<bool> lost{false};
-  ParallelFor(0, h, [&](int y) {
-    const float* dc = out.depth.row(y);
-    const float* du = out.depth.row(std::max(y - 1, 0));
-    const float* dd = out.depth.row(std::min(y + 1, h - 1));
-    const Eigen::Vector3f* vc = out.vertices.row(y);
-    const Eigen::Vector3f* vu = out.vertices.row(std::max(y - 1, 0));
-    const Eigen::Vector3f* vd = out.vertices.row(std::min(y + 1, h - 1));
-    Eigen::Vector3f* nr = out.normals.row(y);
-    const bool inner_row = y > 0 && y + 1 < h;
-    for (int x = 0; x < w; ++x) {
-      const float d = dc[x];
-      if (!(d > 0)) continue;  // no hit: the march left zeros
-      Eigen::Vector3f n = Eigen::Vector3f::Zero();
-      bool ok = false;
-      if (inner_row && x > 0 && x + 1 < w) {
-        const float dl = dc[x - 1], dr = dc[x + 1], dup = du[x], ddn = dd[x];
-        if (dl > 0 && dr > 0 && dup > 0 && ddn > 0 && std::abs(dl - d) <= max_jump &&
-            std::abs(dr - d) <= max_jump && std::abs(dup - d) <= max_jump &&
-            std::abs(ddn - d) <= max_jump) {
-          n = (vc[x + 1] - vc[x - 1]).cross(vd[x] - vu[x]);
-          const float len = n.norm();
-          if (len > 0) {
-            n /= len;
-            if (n.dot(camera - vc[x]) < 0) n = -n;
-            ok = true;
-          }
-        }
-      }
-      if (!ok) ok = CrossingNormal(volume, (vc[x] - volume.origin()) * inv_vs, n);
-      if (!ok) {
-        n.setZero();
-        lost.store(true, std::memory_order_relaxed);
-      }
-      nr[x] = n;
-    }
-  });
-  if (!lost.load()) return;
-  // Clear the hits that got no normal (after the pass: their vertices were neighbours above).
-  ParallelFor(0, h, [&](int y) {
-    for (int x = 0; x < w; ++x) {
-      if (out.depth(x, y) > 0 && out.normals(x, y).isZero()) {
-        out.vertices(x, y).setZero();
-        out.depth(x, y) = 0.0f;
+  ParallelFor(0, out.depth.height(), [&](int y) {
+    float* d = out.depth.row(y);
+    Eigen::Vector3f* v = out.vertices.row(y);
+    Eigen::Vector3f* n = out.normals.row(y);
+    for (int x = 0; x < out.depth.width(); ++x) {
+      if (!(d[x] > 0) || !n[x].isZero()) continue;
+      // (The neighbours' normals are already made: clearing this hit changes none of them.)
+      if (!CrossingNormal(volume, (v[x] - volume.origin()) * inv_vs, n[x])) {
+        v[x].setZero();
+        d[x] = 0.0f;
       }
     }
   });
