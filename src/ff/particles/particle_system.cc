@@ -890,22 +890,33 @@ uint32_t ParticleSystem::ListOf(int i, ListScratch& scratch, bool upper_only) {
     const uint32_t self = static_cast<uint32_t>(i);
     uint32_t lo = 0;
     if (upper_only) {
-      // The same slots j > i in the same order as the split's upper half, without scanning
-      // the runs below i (about half the candidates).
+      // The same slots j > i in the same order as the split's upper half, then the sleeping
+      // slots j < i in slot order; the runs below i are scanned only where one sleeps (about
+      // half the candidates are not looked at).
       for (int r = 0; r < runs.count; ++r) {
         const uint32_t b = std::max(runs.begin[r], self + 1);
         if (b < runs.end[r])
           FilterRun(x0_.data(), y0_.data(), z0_.data(), b, runs.end[r], px, py, pz, cut2, self,
                     skip, out, count, cap32);
       }
+      list_up_[i] = count;
+      if (lower_sleepers_) {
+        const uint32_t* sleeping_below = sleep_prefix_.data();
+        for (int r = 0; r < runs.count; ++r) {
+          const uint32_t b = runs.begin[r], e = std::min(runs.end[r], self);
+          if (b < e && sleeping_below[e] != sleeping_below[b])
+            FilterRun(x0_.data(), y0_.data(), z0_.data(), b, e, px, py, pz, cut2, self,
+                      awake_skip_.data(), out, count, cap32);
+        }
+      }
     } else {
       for (int r = 0; r < runs.count; ++r)
         FilterRunSplit(x0_.data(), y0_.data(), z0_.data(), runs.begin[r], runs.end[r], px, py,
                        pz, cut2, self, skip, out, count, scratch.lower, lo, cap32);
+      list_up_[i] = count;
+      if (count + lo <= cap32) std::copy_n(scratch.lower, lo, out + count);
+      count += lo;
     }
-    list_up_[i] = count;
-    if (count + lo <= cap32) std::copy_n(scratch.lower, lo, out + count);
-    count += lo;
   }
   const uint32_t nd = count;
   if (static_.size() > 0) {
@@ -984,9 +995,24 @@ void ParticleSystem::BuildLists() {
     fast_list_.clear();
   }
   const bool has_fg = fg_.size() > 0;
-  // Without a skin the lists last one sub-step; while nothing sleeps then, no list's lower half
-  // (the pairs j < i) is read before the next rebuild.
-  upper_lists_ = !soft && skin_ == 0 && !(options_.sleep_speed_mps > 0 && maybe_asleep_);
+  // Without a skin the lists last one sub-step, and of their lower halves (the pairs j < i)
+  // only the sleeping neighbours are read before the next rebuild.
+  upper_lists_ = !soft && skin_ == 0;
+  lower_sleepers_ = upper_lists_ && options_.sleep_speed_mps > 0 && maybe_asleep_;
+  if (lower_sleepers_) {
+    if (sleep_prefix_.size() < static_cast<std::size_t>(n_) + 1) {
+      sleep_prefix_.resize(static_cast<std::size_t>(options_.max_dynamic) + 1);
+      awake_skip_.resize(static_cast<std::size_t>(options_.max_dynamic) + 8);
+    }
+    uint32_t sleeping = 0;
+    for (int s = 0; s < n_; ++s) {
+      sleep_prefix_[s] = sleeping;
+      const bool asleep = still_[s] >= sleep_substeps_;
+      awake_skip_[s] = !asleep;
+      sleeping += asleep;
+    }
+    sleep_prefix_[n_] = sleeping;
+  }
   const bool upper_only = upper_lists_;
   constexpr int kBatch = 128;  // particles per task (they share a ListScratch)
   for (;;) {
@@ -1254,7 +1280,8 @@ void ParticleSystem::SubStep(float h) {
   // Step() lists without a skin, rebuilt every sub-step, which are half as long.
   ++list_age_;
   if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
-  // Lists without their lower halves serve no sleeping particle: rebuild once one sleeps.
+  // Lists without a skin know only the sleepers of their build: rebuild once one more may
+  // sleep (a guard: without a skin every sub-step with an awake particle rebuilds anyway).
   EndSubStep(woke.load(), rebuild || (upper_lists_ && maybe_asleep_));
   times_.other_ms += MillisecondsLap(t);
 }

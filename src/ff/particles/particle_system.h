@@ -22,9 +22,9 @@
 //      reorder its arrays into cell order) and rebuild the lists from the 27 grid cells
 //      around each particle. Lists that lasted a single sub-step (everyone moving) are
 //      followed, for the rest of that Step(), by lists without a skin (only the pairs in
-//      contact at the sub-step's start: all its forces use), rebuilt every sub-step; while
-//      nothing sleeps those hold only the dynamic pairs j > i (the half the sub-step
-//      evaluates), so their build scans half the dynamic candidates.
+//      contact at the sub-step's start: all its forces use), rebuilt every sub-step; those
+//      hold of the dynamic pairs only j > i (the half the sub-step evaluates for both sides)
+//      and the sleeping j < i, so their build scans about half the dynamic candidates.
 // Neighbour lists (Verlet lists): every neighbour within 2r + neighbour_skin_m of a dynamic
 // particle, in all three sets, so the lists stay complete until some particle has moved half
 // the skin; at rest they are reused for many frames and the grid is not touched.
@@ -319,8 +319,8 @@ class ParticleSystem {
     uint32_t* lower = nullptr;  // the dynamic slots j < i while the row is built (stride entries)
   };
   // Particle i's list from the build positions x0_..; returns its length (it was written only
-  // when that is at most list_cap_). `upper_only`: only the dynamic neighbours j > i (see
-  // upper_lists_).
+  // when that is at most list_cap_). `upper_only`: of the dynamic neighbours j < i only the
+  // sleeping ones (see upper_lists_).
   uint32_t ListOf(int i, ListScratch& scratch, bool upper_only = false);
   // The explicit sub-step's two passes: contact sums (own_, react_) over the parts, then the
   // integration of every particle.
@@ -441,11 +441,17 @@ class ParticleSystem {
   // Whether a particle may be asleep: set when one ended the last sub-step asleep (the
   // sub-steps then look for sleeping neighbours to wake; while none sleeps, they skip that).
   bool maybe_asleep_ = true;
-  // The present lists hold only the dynamic pairs j > i, the half the explicit sub-step
-  // evaluates while no particle sleeps (the half j < i serves only sleeping neighbours and
-  // waking). Built so while the lists have no skin (rebuilt every sub-step) and nothing sleeps;
-  // a particle falling asleep then forces the next sub-step's rebuild.
+  // The present lists hold, of the dynamic pairs, all j > i (the half the explicit sub-step
+  // evaluates for both sides) and of j < i only the sleeping ones (the rest of that half the
+  // sub-step never reads: an awake j evaluates the pair itself). Built so while the lists have
+  // no skin (they last one sub-step); a particle falling asleep then forces the next
+  // sub-step's rebuild. sleep_prefix_[s] counts the sleeping slots below s at that build, so
+  // a run below i without one is not scanned, and awake_skip_ drops the awake ones (both
+  // filled only while something may sleep).
   bool upper_lists_ = false;
+  bool lower_sleepers_ = false;  // upper_lists_ and something may sleep
+  std::vector<uint32_t> sleep_prefix_;
+  std::vector<uint8_t> awake_skip_;
   int64_t rebuilds_ = 0;
   StepTimes times_;
   double time_s_ = 0;

@@ -765,6 +765,42 @@ TEST(Particles, ClusterCollisionConservesMomentumWithHalfLists) {
   EXPECT_GT(mean1, -0.2);  // ... and the second one pushed back by the same pairs
 }
 
+// A crowd moving fast gets lists without a skin, which hold of the neighbours in lower slots
+// only the sleeping ones: a layer falling onto a sleeping layer (each particle straight above
+// one of it, so in a higher slot of the same cell column) lands on it and wakes it.
+TEST(Particles, CrowdFallingOntoASleepingLayerLandsOnIt) {
+  ParticleOptions o;
+  o.bounds_min_m = Vector3f(-0.15f, -0.15f, 0.0f);
+  o.bounds_max_m = Vector3f(0.15f, 0.15f, 0.2f);
+  const float r = o.radius_m;
+  ParticleSystem sys(o);
+  std::vector<Vector3f> layer, crowd;
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 8; ++j) {
+      layer.emplace_back(-0.1f + 0.025f * i, -0.1f + 0.025f * j, r);
+      crowd.emplace_back(layer.back() + Vector3f(0, 0, 2 * r + 0.03f));  // 3 cm above it
+    }
+  sys.AddDynamic(layer, std::vector<Vector3f>(layer.size(), Vector3f::Zero()));
+  for (int s = 0; s < 30; ++s) sys.Step();
+  ASSERT_EQ(sys.Stats().num_asleep, 64);
+  sys.AddDynamic(crowd, std::vector<Vector3f>(crowd.size(), Vector3f::Zero()));
+  int64_t most_rebuilds = 0;
+  int most_awake = 0;
+  float closest = 1;
+  for (int s = 0; s < 20; ++s) {
+    const int64_t before = sys.neighbour_rebuilds();
+    sys.Step();
+    most_rebuilds = std::max(most_rebuilds, sys.neighbour_rebuilds() - before);
+    most_awake = std::max(most_awake, sys.num_dynamic() - sys.Stats().num_asleep);
+    for (int a = 0; a < sys.num_dynamic(); ++a)
+      for (int b = a + 1; b < sys.num_dynamic(); ++b)
+        closest = std::min(closest, (sys.position(a) - sys.position(b)).norm());
+  }
+  EXPECT_EQ(most_rebuilds, o.substeps) << "the crowd never got lists without a skin";
+  EXPECT_GT(closest, r) << "a falling particle went into a sleeping one";
+  EXPECT_GT(most_awake, 64) << "the sleeping layer never woke";
+}
+
 // step_times() accounts for every sub-step and splits it into its parts (the rebuilds of a
 // falling heap, the passes); ResetStepTimes() starts the sums again.
 TEST(Particles, StepTimesAccountForEverySubStep) {
