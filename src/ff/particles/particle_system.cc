@@ -624,6 +624,8 @@ ParticleSystem::ParticleSystem(const ParticleOptions& options) : options_(option
     part_.assign(parts_ + 1, 0);
     for (auto* a : {&p4_, &v4_, &own_}) a->resize(n);
     work_.resize(n);
+    sleep_prefix_.resize(n + 1);
+    awake_skip_.resize(n);
     react_.assign(n * static_cast<std::size_t>(parts_), Float4{});
   }
   wake_.assign(n, 0);
@@ -1000,10 +1002,6 @@ void ParticleSystem::BuildLists() {
   upper_lists_ = !soft && skin_ == 0;
   lower_sleepers_ = upper_lists_ && options_.sleep_speed_mps > 0 && maybe_asleep_;
   if (lower_sleepers_) {
-    if (sleep_prefix_.size() < static_cast<std::size_t>(n_) + 1) {
-      sleep_prefix_.resize(static_cast<std::size_t>(options_.max_dynamic) + 1);
-      awake_skip_.resize(static_cast<std::size_t>(options_.max_dynamic) + 8);
-    }
     uint32_t sleeping = 0;
     for (int s = 0; s < n_; ++s) {
       sleep_prefix_[s] = sleeping;
