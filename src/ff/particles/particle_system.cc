@@ -1011,7 +1011,6 @@ void ParticleSystem::BuildLists() {
     }
     sleep_prefix_[n_] = sleeping;
   }
-  const bool upper_only = upper_lists_;
   constexpr int kBatch = 128;  // particles per task (they share a ListScratch)
   for (;;) {
     const std::size_t cap = static_cast<std::size_t>(list_cap_);
@@ -1056,7 +1055,7 @@ void ParticleSystem::BuildLists() {
           if (!fg_near) continue;
           still_[i] = 1;  // awake, not moving
         }
-        const uint32_t total = ListOf(i, scratch, upper_only);
+        const uint32_t total = ListOf(i, scratch, upper_lists_);
         if (total > cap) {
           uint32_t m = most.load(std::memory_order_relaxed);
           while (total > m && !most.compare_exchange_weak(m, total, std::memory_order_relaxed)) {
@@ -1278,9 +1277,9 @@ void ParticleSystem::SubStep(float h) {
   // Step() lists without a skin, rebuilt every sub-step, which are half as long.
   ++list_age_;
   if (rebuild && list_age_ == 1 && skin_ > 0) skin_ = 0;
-  // Lists without a skin know only the sleepers of their build: rebuild once one more may
-  // sleep (a guard: without a skin every sub-step with an awake particle rebuilds anyway).
-  EndSubStep(woke.load(), rebuild || (upper_lists_ && maybe_asleep_));
+  // (Lists without a skin know only the sleepers of their build; they never see a later one,
+  // since every sub-step with an awake particle rebuilds them: it "moved half of no skin".)
+  EndSubStep(woke.load(), rebuild);
   times_.other_ms += MillisecondsLap(t);
 }
 

@@ -444,8 +444,8 @@ class ParticleSystem {
   // The present lists hold, of the dynamic pairs, all j > i (the half the explicit sub-step
   // evaluates for both sides) and of j < i only the sleeping ones (the rest of that half the
   // sub-step never reads: an awake j evaluates the pair itself). Built so while the lists have
-  // no skin (they last one sub-step); a particle falling asleep then forces the next
-  // sub-step's rebuild. sleep_prefix_[s] counts the sleeping slots below s at that build, so
+  // no skin (they last one sub-step, so a particle that falls asleep is in the next ones).
+  // sleep_prefix_[s] counts the sleeping slots below s at that build, so
   // a run below i without one is not scanned, and awake_skip_ drops the awake ones (both
   // filled only while something may sleep).
   bool upper_lists_ = false;
